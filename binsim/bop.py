@@ -22,7 +22,8 @@ import trimesh
 
 from . import __version__
 from .camera import BACKGROUND, silhouette
-from .config import DEFAULT_SCENE, load_yaml
+from .config import DEFAULT_SCENE
+from .schema import load_yaml
 from .dataset import Dataset, Scene, StoredObject, plain
 from .errors import UsageError
 from .objects import file_sha256, read_mesh, sample_surface, scale_symmetries

@@ -7,7 +7,9 @@ from pathlib import Path
 import yaml
 
 from .errors import UsageError
+from . import presets
 from .paths import CONFIG_DIR
+from .schema import load_yaml
 
 DEFAULT_SCENE = CONFIG_DIR / "scene" / "default.yaml"
 
@@ -44,24 +46,6 @@ _RULES = {
 }
 _VECTORS = {"bin.inner": 3, "camera.position": 3, "camera.look_at": 3, "camera.up": 3, "count": 2}
 _NULLABLE = {"bin.mesh", "count"}
-
-
-def load_yaml(path):
-    """Read a YAML mapping, with a one-line error when the file is missing or malformed."""
-    path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise UsageError(f"config file not found: {path}") from None
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        where = f" (line {mark.line + 1})" if mark else ""
-        raise UsageError(f"config file {path} is not valid YAML{where}") from None
-    if data is None:
-        return {}
-    if not isinstance(data, dict):
-        raise UsageError(f"config file {path} must hold a mapping of fields, got {type(data).__name__}")
-    return data
 
 
 def parse_set(items):
@@ -167,8 +151,6 @@ def resolve(config_file=None, sets=None, **fields):
         Every field, validated and typed; ``sensor`` is the resolved preset (see
         :func:`binsim.presets.resolve`).
     """
-    from . import presets
-
     defaults = load_yaml(DEFAULT_SCENE)
     sets = list(sets or ())
     picks = [s for s in sets if s.partition("=")[0] == "sensor"]  # --set sensor=NAME picks a preset

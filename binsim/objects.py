@@ -14,7 +14,7 @@ from scipy.spatial import ConvexHull, QhullError
 from scipy.spatial.distance import pdist
 
 from . import collision
-from .config import load_yaml
+from .schema import load_yaml
 from .errors import UsageError
 from .paths import CAD_DIR
 

@@ -6,6 +6,7 @@ from pathlib import Path
 
 from .errors import UsageError
 from .paths import CONFIG_DIR
+from .schema import load_yaml
 
 SENSOR_DIR = CONFIG_DIR / "sensor"
 
@@ -64,8 +65,6 @@ def _unknown(field, key, known):
 
 
 def _load(spec):
-    from .config import load_yaml
-
     if isinstance(spec, dict):
         return copy.deepcopy(spec)
     if not isinstance(spec, str):

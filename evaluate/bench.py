@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from binsim import dataset as ds_mod
-from binsim.config import load_yaml
+from binsim.schema import load_yaml
 from binsim.errors import UsageError
 from binsim import parallel
 from binsim.paths import CONFIG_DIR

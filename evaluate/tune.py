@@ -12,7 +12,7 @@ import yaml
 
 from binsim import dataset as ds_mod
 from binsim import parallel
-from binsim.config import load_yaml
+from binsim.schema import load_yaml
 from binsim.errors import UsageError
 from binsim.paths import CONFIG_DIR
 

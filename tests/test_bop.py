@@ -11,7 +11,8 @@ from scipy.spatial.distance import pdist
 
 from binsim import bop, dataset
 from binsim.cli import main as binsim_main
-from binsim.config import DEFAULT_SCENE, load_yaml
+from binsim.config import DEFAULT_SCENE
+from binsim.schema import load_yaml
 from binsim.generate import generate, make_setup
 from binsim.objects import load_object
 from conftest import point_mesh_distances, tiny_config

@@ -1,6 +1,6 @@
 """Estimator parameters per part from configs/estimators/<estimator>.yaml, validated."""
 
-from binsim.config import load_yaml
+from binsim.schema import load_yaml
 from binsim.errors import UsageError
 from binsim.paths import CONFIG_DIR
 
