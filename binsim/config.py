@@ -1,51 +1,41 @@
 """Scene configuration: YAML defaults, user overrides, validated once at the edge."""
 
 import copy
-import difflib
-from pathlib import Path
 
 import yaml
 
 from .errors import UsageError
 from . import presets
 from .paths import CONFIG_DIR
-from .schema import load_yaml
+from .schema import Number, invalid, load_yaml, unknown
 
 DEFAULT_SCENE = CONFIG_DIR / "scene" / "default.yaml"
 
-
-def _positive(v):
-    return v > 0
-
-
-def _non_negative(v):
-    return v >= 0
-
-
-# Field -> (check, what is allowed). Fields not listed only need the default's type.
+_LENGTH = Number(min=0, min_open=True, noun="a length", unit="m")
+# Field -> allowed numbers (each entry of a vector). Other numeric fields only need the default's type.
 _RULES = {
-    "seed": (_non_negative, "an integer >= 0"),
-    "bin.wall": (_positive, "a length > 0 (m)"),
-    "bin.friction": (_non_negative, "a number >= 0"),
-    "bin.reflectance": (lambda v: 0 <= v <= 1, "a reflectance in [0, 1]"),
-    "bin.specular": (lambda v: 0 <= v <= 1, "a fraction in [0, 1]"),
-    "physics.timestep": (lambda v: 0 < v <= 0.02, "a step in (0, 0.02] s"),
-    "physics.solver_iterations": (_positive, "an integer > 0"),
-    "physics.rolling_friction": (_non_negative, "a coefficient >= 0"),
-    "physics.max_time": (_positive, "a duration > 0 s"),
-    "physics.settle_window": (_positive, "a duration > 0 s"),
-    "physics.settle_linear": (_positive, "a speed > 0 m/s"),
-    "physics.settle_angular": (_positive, "a rate > 0 rad/s"),
-    "physics.spawn_clearance": (_non_negative, "a length >= 0 (m)"),
-    "physics.max_spawn_attempts": (_positive, "an integer > 0"),
-    "camera.width": (lambda v: 0 < v <= 8192, "an integer in 1..8192"),
-    "camera.height": (lambda v: 0 < v <= 8192, "an integer in 1..8192"),
-    "camera.fx": (_positive, "a focal length > 0 px"),
-    "camera.fy": (_positive, "a focal length > 0 px"),
-    "model_points": (lambda v: 16 <= v <= 1_000_000, "an integer in 16..1000000"),
+    "seed": Number(min=0, integer=True),
+    "bin.inner": _LENGTH,
+    "bin.wall": _LENGTH,
+    "bin.friction": Number(min=0),
+    "bin.reflectance": Number(min=0, max=1, noun="a reflectance"),
+    "bin.specular": Number(min=0, max=1, noun="a fraction"),
+    "physics.timestep": Number(min=0, max=0.02, min_open=True, noun="a step", unit="s"),
+    "physics.solver_iterations": Number(min=1, integer=True),
+    "physics.rolling_friction": Number(min=0, noun="a coefficient"),
+    "physics.max_time": Number(min=0, min_open=True, noun="a duration", unit="s"),
+    "physics.settle_window": Number(min=0, min_open=True, noun="a duration", unit="s"),
+    "physics.settle_linear": Number(min=0, min_open=True, noun="a speed", unit="m/s"),
+    "physics.settle_angular": Number(min=0, min_open=True, noun="a rate", unit="rad/s"),
+    "physics.spawn_clearance": Number(min=0, noun="a length", unit="m"),
+    "physics.max_spawn_attempts": Number(min=1, integer=True),
+    "camera.width": Number(min=1, max=8192, integer=True),
+    "camera.height": Number(min=1, max=8192, integer=True),
+    "camera.fx": Number(min=0, min_open=True, noun="a focal length", unit="px"),
+    "camera.fy": Number(min=0, min_open=True, noun="a focal length", unit="px"),
+    "model_points": Number(min=16, max=1_000_000, integer=True),
 }
-_VECTORS = {"bin.inner": 3, "camera.position": 3, "camera.look_at": 3, "camera.up": 3, "count": 2}
-_NULLABLE = {"bin.mesh", "count"}
+_VECTORS = {"bin.inner": 3, "camera.position": 3, "camera.look_at": 3, "camera.up": 3}
 
 
 def parse_set(items):
@@ -73,12 +63,10 @@ def merge(base, override, prefix=""):
     for key, value in override.items():
         field = f"{prefix}{key}"
         if key not in base:
-            hint = difflib.get_close_matches(str(key), [str(k) for k in base], n=1)
-            extra = f" (did you mean '{prefix}{hint[0]}'?)" if hint else ""
-            raise UsageError(f"unknown config field '{field}'{extra}")
+            raise unknown(key, base, prefix=prefix)
         if isinstance(base[key], dict):
             if not isinstance(value, dict):
-                raise UsageError(f"config field '{field}' must be a mapping, got {value!r}")
+                raise invalid(field, value, "a mapping of its fields")
             out[key] = merge(base[key], value, f"{field}.")
         else:
             out[key] = value
@@ -86,41 +74,34 @@ def merge(base, override, prefix=""):
 
 
 def _check_leaf(field, value, default):
-    if value is None and field in _NULLABLE:
+    if field == "count":
+        return _check_count(value)
+    if field == "bin.mesh":
+        if value is not None and not isinstance(value, str):
+            raise invalid(field, value, "null or a mesh path")
         return value
     if field in _VECTORS:
         n = _VECTORS[field]
         if not (isinstance(value, (list, tuple)) and len(value) == n):
-            raise UsageError(f"config field '{field}' = {value!r}: must be a list of {n} numbers")
-        if field == "count":
-            return _check_count(value)
-        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
-            raise UsageError(f"config field '{field}' = {value!r}: must be a list of {n} numbers")
-        if field == "bin.inner" and min(value) <= 0:
-            raise UsageError(f"config field '{field}' = {value!r}: all sizes must be > 0 (m)")
-        return [float(v) for v in value]
-    if isinstance(default, bool) or isinstance(value, bool):
-        if not isinstance(value, bool) or not isinstance(default, bool):
-            raise UsageError(f"config field '{field}' = {value!r}: must be true or false")
-    elif isinstance(default, int) and not isinstance(value, int):
-        raise UsageError(f"config field '{field}' = {value!r}: must be an integer")
-    elif isinstance(default, float) and not isinstance(value, (int, float)):
-        raise UsageError(f"config field '{field}' = {value!r}: must be a number")
-    elif isinstance(default, str) and not isinstance(value, str):
-        raise UsageError(f"config field '{field}' = {value!r}: must be a string")
-    if field in _RULES:
-        ok, allowed = _RULES[field]
-        if not ok(value):
-            raise UsageError(f"config field '{field}' = {value!r}: must be {allowed}")
-    return float(value) if isinstance(default, float) else value
+            raise invalid(field, value, f"a list of {n} numbers")
+        rule = _RULES.get(field, Number())
+        return [rule.check(v, f"{field}[{i}]") for i, v in enumerate(value)]
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise invalid(field, value, "true or false")
+        return value
+    if isinstance(default, (int, float)):
+        return _RULES.get(field, Number(integer=isinstance(default, int))).check(value, field)
+    if isinstance(default, str) and not isinstance(value, str):
+        raise invalid(field, value, "a string")
+    return value
 
 
 def _check_count(value):
-    lo, hi = value
-    if not isinstance(lo, int) or isinstance(lo, bool) or lo < 0:
-        raise UsageError(f"config field 'count' = {value!r}: min must be an integer >= 0")
-    if hi is not None and (not isinstance(hi, int) or isinstance(hi, bool) or hi < max(lo, 1)):
-        raise UsageError(f"config field 'count' = {value!r}: max must be null or an integer >= max(min, 1)")
+    if not (isinstance(value, (list, tuple)) and len(value) == 2):
+        raise invalid("count", value, "[min, max], a list of 2")
+    lo = Number(min=0, integer=True).check(value[0], "count[0]")
+    hi = Number(min=max(lo, 1), integer=True, null="the part's max_count").check(value[1], "count[1]")
     return [lo, hi]
 
 
@@ -168,6 +149,4 @@ def resolve(config_file=None, sets=None, **fields):
         cfg = merge(cfg, layer)
     _validate(cfg, defaults)
     cfg["sensor"] = presets.resolve(sensor, refine)
-    if cfg["bin"]["mesh"] is not None and not isinstance(cfg["bin"]["mesh"], str):
-        raise UsageError(f"config field 'bin.mesh' = {cfg['bin']['mesh']!r}: must be null or a mesh path")
     return cfg

@@ -1,6 +1,5 @@
 """Load a CAD part (built-in name, sidecar or bare mesh) into an ObjectModel in metres."""
 
-import difflib
 import hashlib
 import logging
 import os
@@ -14,8 +13,8 @@ from scipy.spatial import ConvexHull, QhullError
 from scipy.spatial.distance import pdist
 
 from . import collision
-from .schema import load_yaml
 from .errors import UsageError
+from .schema import Number, check_keys, invalid, load_yaml, unknown
 from .paths import CAD_DIR
 
 log = logging.getLogger("binsim")
@@ -31,6 +30,14 @@ DEFAULT_SPECULAR = 0.0
 PLAUSIBLE_DIAMETER = (0.002, 5.0)
 # CoACD settings for parts whose sidecar has no ``collision`` section.
 COLLISION_DEFAULTS = {"threshold": 0.05, "max_hulls": 16, "seed": 0}
+# Numeric sidecar field -> (default, allowed numbers).
+SIDECAR_NUMBERS = {
+    "density": (DEFAULT_DENSITY, Number(min=1, noun="a density", unit="kg/m^3")),
+    "friction": (DEFAULT_FRICTION, Number(min=0, noun="a coefficient")),
+    "max_count": (DEFAULT_MAX_COUNT, Number(min=1, integer=True)),
+    "reflectance": (DEFAULT_REFLECTANCE, Number(min=0, max=1, noun="a reflectance")),
+    "specular": (DEFAULT_SPECULAR, Number(min=0, max=1, noun="a fraction")),
+}
 
 
 @dataclass
@@ -86,15 +93,14 @@ def _resolve(spec, units):
             raise UsageError(f"object sidecar not found: {path}")
         side = load_yaml(path)
         if "mesh" not in side:
-            raise UsageError(f"object sidecar {path}: field 'mesh' is missing (the mesh file name)")
+            raise invalid("mesh", None, "the mesh file's name", what="sidecar field", where=path)
         return side, path.parent / str(side["mesh"]), path
     if not path.exists():
-        hint = difflib.get_close_matches(str(spec), builtin_names(), n=1)
-        extra = f"; did you mean '{hint[0]}'?" if hint else f"; built-in parts: {', '.join(builtin_names())}"
-        raise UsageError(f"--object {spec!r}: no such part or file{extra}")
+        if path.suffix or len(path.parts) > 1:  # a path, not a name
+            raise UsageError(f"no such part or file: {path}")
+        raise unknown(spec, builtin_names(), what="part")
     if path.suffix.lower() not in MESH_SUFFIXES:
-        raise UsageError(f"--object {spec!r}: unsupported mesh type {path.suffix!r}; "
-                         f"allowed: {', '.join(sorted(MESH_SUFFIXES))}, or a .yaml sidecar")
+        raise unknown(path.suffix, [*sorted(MESH_SUFFIXES), ".yaml"], what="--object file type", where=path)
     sibling = path.with_suffix(".yaml")
     if sibling.exists() and units is None:
         return load_yaml(sibling), path, sibling
@@ -106,17 +112,8 @@ def _resolve(spec, units):
 
 def _check_units(units, where):
     if units not in UNITS:
-        raise UsageError(f"{where}: units = {units!r}; allowed: {', '.join(UNITS)}")
+        raise unknown(units, UNITS, what="unit", where=where)
     return units
-
-
-def _number(side, key, default, where, minimum=0.0, maximum=None):
-    value = side.get(key, default)
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or value < minimum:
-        raise UsageError(f"{where}: {key} = {value!r}; must be a number >= {minimum}")
-    if maximum is not None and value > maximum:
-        raise UsageError(f"{where}: {key} = {value!r}; must be a number in [{minimum}, {maximum}]")
-    return value
 
 
 def parse_symmetries(raw, where):
@@ -132,32 +129,33 @@ def parse_symmetries(raw, where):
     """
     raw = raw or {}
     if not isinstance(raw, dict):
-        raise UsageError(f"{where}: symmetries must be a mapping with 'discrete'/'continuous'")
-    extra = set(raw) - {"discrete", "continuous"}
-    if extra:
-        raise UsageError(f"{where}: symmetries has unknown key {sorted(extra)[0]!r}; "
-                         "allowed: discrete, continuous")
+        raise invalid("symmetries", raw, "a mapping with 'discrete' and 'continuous'", what="sidecar field",
+                      where=where)
+    check_keys(raw, ("discrete", "continuous"), what="sidecar field", prefix="symmetries.", where=where)
     discrete = []
     for i, m in enumerate(raw.get("discrete") or []):
+        field = f"symmetries.discrete[{i}]"
         T = np.asarray(m, dtype=float)
         if T.shape != (16,):
-            raise UsageError(f"{where}: symmetries.discrete[{i}] must be 16 numbers (row-major 4x4)")
+            raise invalid(field, m, "16 numbers (a row-major 4x4)", what="sidecar field", where=where)
         T = T.reshape(4, 4)
         R = T[:3, :3]
         if not (np.allclose(R @ R.T, np.eye(3), atol=1e-6) and np.isclose(np.linalg.det(R), 1.0, atol=1e-6)
                 and np.allclose(T[3], [0, 0, 0, 1])):
-            raise UsageError(f"{where}: symmetries.discrete[{i}] is not a rigid motion "
-                             "(rotation with det +1, last row 0 0 0 1)")
+            raise invalid(field, m, "a rigid motion (rotation with det +1, last row 0 0 0 1)",
+                          what="sidecar field", where=where)
         discrete.append(T.ravel().tolist())
     continuous = []
     for i, c in enumerate(raw.get("continuous") or []):
+        field = f"symmetries.continuous[{i}]"
         if not isinstance(c, dict) or "axis" not in c:
-            raise UsageError(f"{where}: symmetries.continuous[{i}] must be {{axis: [x,y,z], offset: [x,y,z]}}")
+            raise invalid(field, c, "{axis: [x, y, z], offset: [x, y, z]}", what="sidecar field", where=where)
+        check_keys(c, ("axis", "offset"), what="sidecar field", prefix=f"{field}.", where=where)
         axis = np.asarray(c["axis"], dtype=float)
         offset = np.asarray(c.get("offset", [0, 0, 0]), dtype=float)
         if axis.shape != (3,) or offset.shape != (3,) or np.linalg.norm(axis) < 1e-9:
-            raise UsageError(f"{where}: symmetries.continuous[{i}] needs a non-zero 3-vector axis "
-                             "and a 3-vector offset")
+            raise invalid(field, c, "a non-zero 3-vector axis and a 3-vector offset", what="sidecar field",
+                          where=where)
         continuous.append({"axis": (axis / np.linalg.norm(axis)).tolist(), "offset": offset.tolist()})
     return {"discrete": discrete, "continuous": continuous}
 
@@ -262,6 +260,10 @@ def load_object(spec, units=None, n_points=4096, seed=0):
     where = str(side_path or mesh_path)
     side = side or {}
     units = _check_units(units or side.get("units", "m"), where)
+    # The whole sidecar is checked before the mesh is read and decomposed.
+    numbers = {key: rule.check(side.get(key, default), key, what="sidecar field", where=where)
+               for key, (default, rule) in SIDECAR_NUMBERS.items()}
+    symmetries = parse_symmetries(side.get("symmetries"), where)
     if not mesh_path.exists():
         raise UsageError(f"{where}: mesh file not found: {mesh_path}")
     s = UNITS[units]
@@ -295,18 +297,14 @@ def load_object(spec, units=None, n_points=4096, seed=0):
         name=str(side.get("name", mesh_path.stem)),
         mesh=mesh,
         diameter=diameter,
-        symmetries=scale_symmetries(parse_symmetries(side.get("symmetries"), where), s),
+        symmetries=scale_symmetries(symmetries, s),
         model_points=pts,
         model_normals=normals,
         collision_file=collision_file,
         scale=s,
         units_in=units,
         source_sha256=sha,
-        density=float(_number(side, "density", DEFAULT_DENSITY, where, minimum=1.0)),
-        friction=float(_number(side, "friction", DEFAULT_FRICTION, where)),
-        max_count=int(_number(side, "max_count", DEFAULT_MAX_COUNT, where, minimum=1)),
-        reflectance=float(_number(side, "reflectance", DEFAULT_REFLECTANCE, where, maximum=1)),
-        specular=float(_number(side, "specular", DEFAULT_SPECULAR, where, maximum=1)),
+        **numbers,
         notes=notes,
     )
 

@@ -1,6 +1,7 @@
 """Seeded sensor effects on a clean ray-cast frame, composed by a preset (see docs/sensors.md)."""
 
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
+from typing import Callable
 
 import numpy as np
 import open3d as o3d
@@ -9,7 +10,7 @@ from scipy.special import expit
 
 from .camera import BACKGROUND, CAST_THREADS, cast
 from .pinhole import pixel_rays, ray_norms
-from .presets import baseline
+from .schema import Number
 
 # Incidence angles are clipped below 90 degrees, where the grazing-angle terms diverge.
 MAX_INCIDENCE = np.radians(89.0)
@@ -68,13 +69,13 @@ def sigma_nguyen(depth, theta):
 
     Returns
     -------
-    (H, W) float32
-        Standard deviation of the Z-depth, metres.
+    (H, W) array
+        Standard deviation of the Z-depth, metres, of the dtype of ``depth``.
     """
     z = np.maximum(depth, 1e-3)
     sigma = 0.0012 + 0.0019 * (z - 0.4) ** 2
     grazing = 0.0001 / np.sqrt(z) * theta ** 2 / (np.pi / 2 - theta) ** 2
-    return np.where(theta > np.radians(60.0), sigma + grazing, sigma).astype(np.float32)
+    return np.where(theta > np.radians(60.0), sigma + grazing, sigma)
 
 
 def sigma_disparity(depth, focal_px, baseline, sigma_px):
@@ -93,10 +94,10 @@ def sigma_disparity(depth, focal_px, baseline, sigma_px):
 
     Returns
     -------
-    (H, W) float32
-        Standard deviation of the Z-depth, metres.
+    (H, W) array
+        Standard deviation of the Z-depth, metres, of the dtype of ``depth``.
     """
-    return (depth ** 2 * (sigma_px / (focal_px * baseline))).astype(np.float32)
+    return depth ** 2 * (sigma_px / (focal_px * baseline))
 
 
 def sigma_tof(depth, ray_norm, theta, reflectance, sigma):
@@ -121,11 +122,11 @@ def sigma_tof(depth, ray_norm, theta, reflectance, sigma):
 
     Returns
     -------
-    (H, W) float32
-        Standard deviation of the range along the ray, metres.
+    (H, W) array
+        Standard deviation of the range along the ray, metres, of the dtype of ``depth``.
     """
     signal = np.maximum(reflectance * np.cos(theta), 1e-2) / TOF_REFLECTANCE
-    return (sigma * depth * ray_norm / np.sqrt(signal)).astype(np.float32)
+    return sigma * depth * ray_norm / np.sqrt(signal)
 
 
 def sigma_lateral(theta, sigma_px, angle_gain):
@@ -356,12 +357,202 @@ def storage_quantisation(depth, step):
     return np.where(q <= UINT16_MAX, q * step, 0.0).astype(np.float32)
 
 
+def baseline(geometry):
+    """Camera-to-projector distance of a preset's ``geometry``, metres (the triangulation baseline)."""
+    return sum(v * v for v in geometry["projector"]) ** 0.5
+
+
+@dataclass
+class Shot:
+    """A clean frame on its way through a preset's effects: what each effect reads and updates.
+
+    Attributes
+    ----------
+    frame : Frame
+        The clean frame.
+    camera : Camera
+    geometry : dict
+        The preset's (``focal_px``, ``projector``, ``range``).
+    rng : numpy.random.Generator
+    reflectance, specular : (K + 1,) float32
+        Per part, and last for the bin/background.
+    depth : (H, W) float32
+        Metres, 0 = no return.
+    instance : (H, W) int16
+    normals : (H, W, 3) float32
+    lost : (H, W) bool
+        Pixels that return nothing.
+    stray : (H, W) bool
+        Returns that lie on no surface (mixed pixels, outliers).
+    """
+
+    frame: object
+    camera: object
+    geometry: dict
+    rng: np.random.Generator
+    reflectance: np.ndarray
+    specular: np.ndarray
+    depth: np.ndarray
+    instance: np.ndarray
+    normals: np.ndarray
+    lost: np.ndarray
+    stray: np.ndarray
+    _theta: tuple = field(default=(None, None), repr=False)
+
+    @property
+    def theta(self):
+        """(H, W) float32 incidence angles of the current normals (computed once per set of normals)."""
+        if self._theta[0] is not self.normals:  # the arccos over the image costs: only for effects that ask
+            self._theta = (self.normals, incidence(self.normals, self.camera))
+        return self._theta[1]
+
+    @property
+    def ray_norm(self):
+        """(H, W) float32, see :func:`binsim.pinhole.ray_norms`."""
+        return ray_norms(self.camera)
+
+    @property
+    def baseline(self):
+        """See :func:`baseline`."""
+        return baseline(self.geometry)
+
+
+# When effects run, in this order (see Effect.stage).
+STAGES = ("sample", "noise", "measure", "return")
+
+
+@dataclass(frozen=True)
+class Effect:
+    """One sensor effect as plain data: its parameters, what it needs, what it does and its share of the noise.
+
+    Attributes
+    ----------
+    name : str
+        Its key under a preset's ``effects``.
+    stage : {"sample", "noise", "measure", "return"}
+        When :func:`apply` runs it: on the geometry of the sample; as an axial noise model
+        (the models' range deviations add in variance to one draw); on the measurement,
+        before the working range cuts it; on the returns after that.
+    run : callable
+        ``run(shot, params)`` updates the :class:`Shot` in place; in the ``noise`` stage it
+        returns the standard deviation of the range instead, (H, W) or scalar float32, metres.
+    params : dict
+        Parameter -> ``(default, binsim.schema.Number)``.
+    needs : tuple of str
+        Geometry fields it cannot do without.
+    normals : bool
+        Whether it reads the clean frame's surface normals.
+    variance : callable or None
+        ``variance(z, params, geometry, reflectance)``: its Z-depth variance on the optical
+        axis, surface facing the camera (:func:`depth_sigma`); None if it depends on the
+        shape around the point.
+    """
+
+    name: str
+    stage: str
+    run: Callable
+    params: dict = field(default_factory=dict)
+    needs: tuple = ()
+    normals: bool = False
+    variance: Callable | None = None
+
+
+def _lateral_jitter(s, p):
+    scale = s.camera.K[0, 0] / s.geometry["focal_px"]  # device pixels -> image pixels
+    sigma = sigma_lateral(s.theta, **p) * np.float32(scale)
+    s.depth, s.instance, s.normals = lateral_jitter(s.camera, s.frame.raycaster, len(s.frame.px_all), sigma, s.rng)
+    s.lost = s.depth <= 0
+
+
+def _projector_shadow(s, p):
+    s.lost |= projector_shadow(organized_points(s.depth, s.camera), s.normals, ~s.lost, s.frame.raycaster,
+                               s.geometry["projector"], p["tolerance"])
+    s.depth = np.where(s.lost, 0.0, s.depth).astype(np.float32)
+
+
+def _mixed_pixels(s, p):
+    s.depth, mixed = mixed_pixels(s.depth, p["jump"], p["fraction"], s.rng)
+    s.stray |= mixed
+
+
+def _disparity_quantisation(s, p):
+    s.depth = disparity_quantisation(s.depth, s.geometry["focal_px"], s.baseline, p["step_px"])
+
+
+def _dropout(s, p):
+    chance = dropout_probability(s.theta, s.reflectance[s.instance], s.specular[s.instance], **p)
+    s.lost |= s.rng.random(s.depth.shape, dtype=np.float32) < chance
+
+
+def _outliers(s, p):
+    valid = s.frame.depth[s.frame.depth > 0]
+    low, high = s.geometry["range"] or ((valid.min(), valid.max()) if len(valid) else (0.0, 1.0))
+    s.depth, extra = outliers(s.depth, p["fraction"], low, high, s.rng)
+    s.lost &= ~extra
+    s.stray |= extra
+
+
+def _storage_quantisation(s, p):
+    s.depth = storage_quantisation(s.depth, p["step"])
+    s.lost |= s.depth <= 0
+
+
+def _disparity_variance(z, step_px, geometry):
+    # One disparity step is a depth step of z^2 step / (f b).
+    return sigma_disparity(z, geometry["focal_px"], baseline(geometry), step_px) ** 2
+
+
+_SIGMA_M = Number(min=0, noun="a standard deviation", unit="m")
+_SIGMA_PX = Number(min=0, noun="a standard deviation", unit="device pixels")
+_FRACTION = Number(min=0, max=1, max_open=True, noun="a fraction")
+
+# Every effect a preset can name, in the order of application (stage by stage).
+EFFECTS = {fx.name: fx for fx in (
+    Effect("lateral_jitter", "sample", _lateral_jitter, needs=("focal_px",), normals=True, params={
+        "sigma_px": (0.8, _SIGMA_PX), "angle_gain": (0.035, Number(min=0, unit="device pixels"))}),
+    Effect("projector_shadow", "sample", _projector_shadow, needs=("projector",), normals=True, params={
+        "tolerance": (0.0005, Number(min=0, min_open=True, noun="a length", unit="m"))}),
+    Effect("mixed_pixels", "sample", _mixed_pixels, params={
+        "jump": (0.01, Number(min=0, min_open=True, noun="a depth step", unit="m")),
+        "fraction": (1.0, Number(min=0, max=1, noun="a fraction"))}),
+    Effect("nguyen_noise", "noise", lambda s, p: sigma_nguyen(s.depth, s.theta) * s.ray_norm, normals=True,
+           variance=lambda z, p, g, r: sigma_nguyen(z, 0.0) ** 2),
+    Effect("disparity_noise", "noise",
+           lambda s, p: sigma_disparity(s.depth, s.geometry["focal_px"], s.baseline, p["sigma_px"]) * s.ray_norm,
+           needs=("focal_px", "projector"), params={"sigma_px": (0.08, _SIGMA_PX)},
+           variance=lambda z, p, g, r: _disparity_variance(z, p["sigma_px"], g)),
+    Effect("range_noise", "noise", lambda s, p: np.float32(p["sigma"]), params={"sigma": (0.0003, _SIGMA_M)},
+           variance=lambda z, p, g, r: p["sigma"] ** 2),
+    Effect("tof_noise", "noise",
+           lambda s, p: sigma_tof(s.depth, s.ray_norm, s.theta, s.reflectance[s.instance], p["sigma"]),
+           normals=True, params={"sigma": (0.0015, _SIGMA_M)},
+           variance=lambda z, p, g, r: sigma_tof(z, 1.0, 0.0, r, p["sigma"]) ** 2),
+    Effect("disparity_quantisation", "measure", _disparity_quantisation, needs=("focal_px", "projector"),
+           params={"step_px": (0.125, Number(min=0, min_open=True, noun="a disparity step", unit="device pixels"))},
+           variance=lambda z, p, g, r: _disparity_variance(z, p["step_px"], g) / 12),  # uniform error
+    Effect("dropout", "measure", _dropout, normals=True, params={
+        "threshold": (0.05, Number(min=0, noun="a signal level")),
+        "softness": (0.02, Number(min=0, min_open=True, noun="a signal spread")),
+        "rate": (0.0, _FRACTION)}),
+    Effect("outliers", "return", _outliers, params={"fraction": (0.001, _FRACTION)}),
+    Effect("storage_quantisation", "return", _storage_quantisation,
+           params={"step": (0.0001, Number(min=0, min_open=True, noun="a depth step", unit="m"))},
+           variance=lambda z, p, g, r: p["step"] ** 2 / 12),  # uniform error
+)}
+
+
+def _active(preset, stage):
+    """``(effect, params)`` of the preset's effects in ``stage``, in the order of application."""
+    return [(fx, preset["effects"][fx.name]) for fx in EFFECTS.values()
+            if fx.stage == stage and fx.name in preset["effects"]]
+
+
 def depth_sigma(preset, depth, reflectance=TOF_REFLECTANCE):
     """Standard deviation of a preset's Z-depth error on the optical axis, surface facing the camera.
 
-    Axial noise models add in variance; quantisation steps count as uniform
-    errors (step / sqrt(12)). Lateral jitter and mixed pixels, which depend on the
-    shape around the point, are not included.
+    The effects' variances add (see :attr:`Effect.variance`): the axial noise models, and
+    the quantisation steps as uniform errors (step / sqrt(12)). Lateral jitter and mixed
+    pixels, which depend on the shape around the point, are not included.
 
     Parameters
     ----------
@@ -376,40 +567,26 @@ def depth_sigma(preset, depth, reflectance=TOF_REFLECTANCE):
     float or array
         Metres.
     """
-    e, g = preset["effects"], preset["geometry"]
     z = np.asarray(depth, dtype=np.float64)
     var = np.zeros_like(z)
-    if "nguyen_noise" in e:
-        var += (0.0012 + 0.0019 * (z - 0.4) ** 2) ** 2
-    if "disparity_noise" in e:
-        var += (z ** 2 * e["disparity_noise"]["sigma_px"] / (g["focal_px"] * baseline(preset))) ** 2
-    if "range_noise" in e:
-        var += e["range_noise"]["sigma"] ** 2
-    if "tof_noise" in e:
-        var += (e["tof_noise"]["sigma"] * z) ** 2 * TOF_REFLECTANCE / reflectance
-    if "disparity_quantisation" in e:
-        var += (z ** 2 * e["disparity_quantisation"]["step_px"] / (g["focal_px"] * baseline(preset))) ** 2 / 12
-    if "storage_quantisation" in e:
-        var += e["storage_quantisation"]["step"] ** 2 / 12
+    for fx in EFFECTS.values():
+        if fx.variance is not None and fx.name in preset["effects"]:
+            var += fx.variance(z, preset["effects"][fx.name], preset["geometry"], reflectance)
     return np.sqrt(var)
-
-
-# Effects that need the surface normals of the clean frame (incidence angles, facing the projector).
-NORMAL_EFFECTS = frozenset({"lateral_jitter", "projector_shadow", "nguyen_noise", "tof_noise", "dropout"})
 
 
 def needs_normals(preset):
     """Whether :func:`apply` reads :attr:`Frame.normals` for this preset (the camera can skip them)."""
-    return bool(preset["effects"].keys() & NORMAL_EFFECTS)
+    return any(EFFECTS[name].normals for name in preset["effects"])
 
 
 def apply(preset, frame, camera, rng, reflectance=None, specular=None):
     """What the sensor of ``preset`` returns for a clean frame.
 
-    Effects run in a fixed, physical order whatever their order in the preset:
-    the geometry of the sample first (lateral jitter, projector shadow, mixed
-    pixels), then the measurement (axial noise, disparity quantisation,
-    dropouts and the working range, outliers), then storage quantisation.
+    Effects run in the order of :data:`EFFECTS`, a physical one whatever their order in the
+    preset: the geometry of the sample first (lateral jitter, projector shadow, mixed
+    pixels), then the measurement (axial noise, disparity quantisation, dropouts and the
+    working range, outliers), then storage quantisation.
 
     Parameters
     ----------
@@ -431,60 +608,28 @@ def apply(preset, frame, camera, rng, reflectance=None, specular=None):
         outliers, which lie on no surface), ``px_visib`` counting those returns;
         ``px_all``, ``normals`` and ``raycaster`` are the clean frame's.
     """
-    e, g = preset["effects"], preset["geometry"]
     n_parts = len(frame.px_all)
-    reflectance = np.full(n_parts + 1, 0.5, np.float32) if reflectance is None else np.asarray(reflectance, np.float32)
-    specular = np.zeros(n_parts + 1, np.float32) if specular is None else np.asarray(specular, np.float32)
-    depth, instance, normals = frame.depth, frame.instance, frame.normals
-    # Incidence angles only for the effects that use them (the arccos over the image costs).
-    angular = e.keys() & (NORMAL_EFFECTS - {"projector_shadow"})
-    theta = incidence(normals, camera) if angular else None
-    if "lateral_jitter" in e:
-        scale = camera.K[0, 0] / g["focal_px"]  # device pixels -> image pixels
-        sigma = sigma_lateral(theta, **e["lateral_jitter"]) * np.float32(scale)
-        depth, instance, normals = lateral_jitter(camera, frame.raycaster, n_parts, sigma, rng)
-        theta = incidence(normals, camera)
-    lost = depth <= 0
-    if "projector_shadow" in e:
-        lost |= projector_shadow(organized_points(depth, camera), normals, ~lost, frame.raycaster,
-                                 g["projector"], e["projector_shadow"]["tolerance"])
-        depth = np.where(lost, 0.0, depth).astype(np.float32)
-    stray = np.zeros(depth.shape, dtype=bool)  # returns on no surface
-    if "mixed_pixels" in e:
-        depth, stray = mixed_pixels(depth, e["mixed_pixels"]["jump"], e["mixed_pixels"]["fraction"], rng)
-
-    norm = ray_norms(camera)
-    sigmas = []  # range standard deviations, metres
-    if "nguyen_noise" in e:
-        sigmas.append(sigma_nguyen(depth, theta) * norm)
-    if "disparity_noise" in e:
-        sigmas.append(sigma_disparity(depth, g["focal_px"], baseline(preset), e["disparity_noise"]["sigma_px"]) * norm)
-    if "range_noise" in e:
-        sigmas.append(np.float32(e["range_noise"]["sigma"]))
-    if "tof_noise" in e:
-        sigmas.append(sigma_tof(depth, norm, theta, reflectance[instance], e["tof_noise"]["sigma"]))
+    s = Shot(frame, camera, preset["geometry"], rng,
+             reflectance=np.full(n_parts + 1, 0.5, np.float32) if reflectance is None
+             else np.asarray(reflectance, np.float32),
+             specular=np.zeros(n_parts + 1, np.float32) if specular is None else np.asarray(specular, np.float32),
+             depth=frame.depth, instance=frame.instance, normals=frame.normals, lost=frame.depth <= 0,
+             stray=np.zeros(frame.depth.shape, dtype=bool))
+    for fx, p in _active(preset, "sample"):
+        fx.run(s, p)
+    sigmas = [fx.run(s, p) for fx, p in _active(preset, "noise")]  # range standard deviations, metres
     if sigmas:
         # Independent models add in variance; sqrt(x * x) == x exactly, so one model passes unchanged
         # (the gaussian preset reproduces binsim's earlier noise bit for bit).
-        depth = axial_noise(depth, np.sqrt(sum(s * s for s in sigmas)), norm, rng)
-    if "disparity_quantisation" in e:
-        depth = disparity_quantisation(depth, g["focal_px"], baseline(preset), e["disparity_quantisation"]["step_px"])
-    if "dropout" in e:
-        p = dropout_probability(theta, reflectance[instance], specular[instance], **e["dropout"])
-        lost |= rng.random(depth.shape, dtype=np.float32) < p
-    if g["range"] is not None:
-        lost |= (depth < g["range"][0]) | (depth > g["range"][1])
-    lost |= depth <= 0
-    if "outliers" in e:
-        valid = frame.depth[frame.depth > 0]
-        low, high = g["range"] or ((valid.min(), valid.max()) if len(valid) else (0.0, 1.0))
-        depth, extra = outliers(depth, e["outliers"]["fraction"], low, high, rng)
-        lost &= ~extra
-        stray |= extra
-    if "storage_quantisation" in e:
-        depth = storage_quantisation(depth, e["storage_quantisation"]["step"])
-        lost |= depth <= 0
-    depth = np.where(lost, 0.0, depth).astype(np.float32)
-    instance = np.where(lost | stray, BACKGROUND, instance).astype(np.int16)
+        s.depth = axial_noise(s.depth, np.sqrt(sum(x * x for x in sigmas)), s.ray_norm, rng)
+    for fx, p in _active(preset, "measure"):
+        fx.run(s, p)
+    if s.geometry["range"] is not None:
+        s.lost |= (s.depth < s.geometry["range"][0]) | (s.depth > s.geometry["range"][1])
+    s.lost |= s.depth <= 0
+    for fx, p in _active(preset, "return"):
+        fx.run(s, p)
+    depth = np.where(s.lost, 0.0, s.depth).astype(np.float32)
+    instance = np.where(s.lost | s.stray, BACKGROUND, s.instance).astype(np.int16)
     px_visib = np.bincount(instance[instance >= 0].ravel(), minlength=n_parts).astype(np.int32)
     return replace(frame, depth=depth, instance=instance, px_visib=px_visib)

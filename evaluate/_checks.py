@@ -1,6 +1,12 @@
-"""Argument validation shared by the evaluation modules: every failure is a ValueError naming the argument."""
+"""Argument validation shared by the evaluation modules: every failure is a UsageError naming the argument.
+
+A :class:`~binsim.errors.UsageError` is a ValueError that the CLIs turn into one line and
+exit code 2: a results file with a bad pose stops ``bench score`` like any other bad input.
+"""
 
 import numpy as np
+
+from binsim.errors import UsageError
 
 # Loose enough for rotations parsed from 6-decimal text (BOP models_info, CSV results),
 # tight enough to catch scaled, reflected or transposed-4x4 mistakes.
@@ -8,11 +14,11 @@ ROTATION_ATOL = 1e-4
 
 
 def array(x, name, dtype=np.float64):
-    """``x`` as an array of ``dtype``; a ValueError naming ``name`` if it is not numeric."""
+    """``x`` as an array of ``dtype``; a UsageError naming ``name`` if it is not numeric."""
     try:
         return np.asarray(x, dtype=dtype)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a numeric array; {exc}") from None
+        raise UsageError(f"{name} must be a numeric array; {exc}") from None
 
 
 def finite(a, name):
@@ -20,7 +26,7 @@ def finite(a, name):
     if not np.all(np.isfinite(a)):
         bad = np.argwhere(~np.isfinite(a))[0]
         where = "" if a.ndim == 0 else f" at index {tuple(int(i) for i in bad)}"
-        raise ValueError(f"{name} must be finite; got {a[tuple(bad)]!r}{where}")
+        raise UsageError(f"{name} must be finite; got {a[tuple(bad)]!r}{where}")
     return a
 
 
@@ -35,14 +41,14 @@ def rotations(R, name, batch=False):
     R = finite(array(R, name), name)
     want = "(n, 3, 3)" if batch else "(3, 3)"
     if R.shape[-2:] != (3, 3) or R.ndim != (3 if batch else 2):
-        raise ValueError(f"{name} must have shape {want}; got {R.shape}")
+        raise UsageError(f"{name} must have shape {want}; got {R.shape}")
     defect, det = _rotation_defect(R)
     bad = np.flatnonzero(np.atleast_1d((defect > ROTATION_ATOL) | (np.abs(det - 1.0) > ROTATION_ATOL)))
     if bad.size:
         i = int(bad[0])
         label = f"{name}[{i}]" if batch else name
         d, g = np.atleast_1d(det)[i], np.atleast_1d(defect)[i]
-        raise ValueError(f"{label} must be a rotation matrix (orthonormal, det +1); "
+        raise UsageError(f"{label} must be a rotation matrix (orthonormal, det +1); "
                          f"got det={d:.6g}, max |R R^T - I| = {g:.3g}")
     return R
 
@@ -54,10 +60,10 @@ def translations(t, name, batch=False):
         if t.ndim == 3 and t.shape[1:] == (3, 1):
             t = t[:, :, 0]
         if t.ndim != 2 or t.shape[1] != 3:
-            raise ValueError(f"{name} must have shape (n, 3) or (n, 3, 1); got {t.shape}")
+            raise UsageError(f"{name} must have shape (n, 3) or (n, 3, 1); got {t.shape}")
         return t
     if t.shape not in ((3,), (3, 1)):
-        raise ValueError(f"{name} must have shape (3,) or (3, 1); got {t.shape}")
+        raise UsageError(f"{name} must have shape (3,) or (3, 1); got {t.shape}")
     return t.reshape(3)
 
 
@@ -66,7 +72,7 @@ def poses(R, t, name):
     R = rotations(R, f"R_{name}", batch=True)
     t = translations(t, f"t_{name}", batch=True)
     if len(R) != len(t):
-        raise ValueError(f"R_{name} and t_{name} must have the same length; got {len(R)} and {len(t)}")
+        raise UsageError(f"R_{name} and t_{name} must have the same length; got {len(R)} and {len(t)}")
     return R, t
 
 
@@ -74,7 +80,7 @@ def points(pts, name="pts"):
     """Validate an (n, 3) point set with n >= 1."""
     pts = finite(array(pts, name), name)
     if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) == 0:
-        raise ValueError(f"{name} must have shape (n, 3) with n >= 1; got {pts.shape}")
+        raise UsageError(f"{name} must have shape (n, 3) with n >= 1; got {pts.shape}")
     return pts
 
 
@@ -82,7 +88,7 @@ def intrinsics(K, name="K"):
     """Validate a (3, 3) camera matrix."""
     K = finite(array(K, name), name)
     if K.shape != (3, 3):
-        raise ValueError(f"{name} must have shape (3, 3); got {K.shape}")
+        raise UsageError(f"{name} must have shape (3, 3); got {K.shape}")
     return K
 
 
@@ -90,10 +96,10 @@ def rigid(T, name):
     """Validate a (4, 4) rigid motion: rotation block, last row 0 0 0 1."""
     T = finite(array(T, name), name)
     if T.shape != (4, 4):
-        raise ValueError(f"{name} must be a 4x4 matrix (16 numbers, row-major); got shape {T.shape}")
+        raise UsageError(f"{name} must be a 4x4 matrix (16 numbers, row-major); got shape {T.shape}")
     rotations(T[:3, :3], f"{name} rotation block")
     if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0], atol=ROTATION_ATOL):
-        raise ValueError(f"{name} must have last row 0 0 0 1; got {T[3].tolist()}")
+        raise UsageError(f"{name} must have last row 0 0 0 1; got {T[3].tolist()}")
     return T
 
 
@@ -103,7 +109,7 @@ def symmetries(syms, name="syms"):
         stack = []
         for i, s in enumerate(syms):
             if not isinstance(s, dict) or set(s) != {"R", "t"}:
-                raise ValueError(f"{name}[{i}] must be a dict with keys 'R' and 't'")
+                raise UsageError(f"{name}[{i}] must be a dict with keys 'R' and 't'")
             T = np.eye(4)
             T[:3, :3] = rotations(s["R"], f"{name}[{i}]['R']")
             T[:3, 3] = translations(s["t"], f"{name}[{i}]['t']")
@@ -111,10 +117,10 @@ def symmetries(syms, name="syms"):
         return np.stack(stack)
     S = finite(array(syms, name), name)
     if S.ndim != 3 or S.shape[1:] != (4, 4) or len(S) == 0:
-        raise ValueError(f"{name} must have shape (S, 4, 4) with S >= 1 (see symmetry_transforms); got {S.shape}")
+        raise UsageError(f"{name} must have shape (S, 4, 4) with S >= 1 (see symmetry_transforms); got {S.shape}")
     rotations(S[:, :3, :3], f"{name} rotation blocks", batch=True)
     if not np.allclose(S[:, 3], [0.0, 0.0, 0.0, 1.0], atol=ROTATION_ATOL):
-        raise ValueError(f"{name} must have last rows 0 0 0 1")
+        raise UsageError(f"{name} must have last rows 0 0 0 1")
     return S
 
 
@@ -122,7 +128,7 @@ def positive(x, name):
     """Validate a finite scalar > 0; return it as float."""
     x = finite(array(x, name), name)
     if x.ndim != 0 or not x > 0:
-        raise ValueError(f"{name} must be a positive scalar; got {x!r}")
+        raise UsageError(f"{name} must be a positive scalar; got {x!r}")
     return float(x)
 
 
@@ -130,5 +136,5 @@ def vector(x, name, n):
     """Validate a finite (n,) vector."""
     x = finite(array(x, name), name)
     if x.shape != (n,):
-        raise ValueError(f"{name} must have shape ({n},); got {x.shape}")
+        raise UsageError(f"{name} must have shape ({n},); got {x.shape}")
     return x

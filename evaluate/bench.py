@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from binsim import dataset as ds_mod
-from binsim.schema import load_yaml
+from binsim.schema import Number, check_keys, load_yaml
 from binsim.errors import UsageError
 from binsim import parallel
 from binsim.paths import CONFIG_DIR
@@ -21,23 +21,25 @@ DEFAULT_BENCH = CONFIG_DIR / "bench" / "default.yaml"
 _VERSIONS = ("binsim", "numpy", "scipy", "open3d", "opencv-contrib-python-headless", "h5py")
 
 
+# Bench config field -> allowed numbers.
+_BENCH_RULES = {
+    "workers": Number(min=1, integer=True, null="all CPUs"),
+    "timeout": Number(min=0, min_open=True, unit="s"),
+    "tau_trans": Number(min=0, min_open=True, unit="mm"),
+    "tau_rot": Number(min=0, min_open=True, unit="degrees"),
+    "min_visib": Number(min=0, max=1),
+}
+
+
 def load_bench_config(path=None):
     """The benchmark config (``configs/bench/default.yaml`` fields), validated."""
     cfg = load_yaml(DEFAULT_BENCH)
     if path is not None:
         user = load_yaml(path)
-        unknown = sorted(set(user) - set(cfg))
-        if unknown:
-            raise UsageError(f"{path}: unknown field {unknown[0]!r}; allowed: {', '.join(cfg)}")
+        check_keys(user, cfg, what="bench config field", where=path)
         cfg.update(user)
-    for key in ("tau_trans", "tau_rot", "timeout"):
-        if not isinstance(cfg[key], (int, float)) or cfg[key] <= 0:
-            raise UsageError(f"bench config field '{key}' = {cfg[key]!r}: must be a number > 0")
-    if cfg["workers"] is not None and (not isinstance(cfg["workers"], int) or cfg["workers"] < 1):
-        raise UsageError(f"bench config field 'workers' = {cfg['workers']!r}: must be null (all CPUs) or an "
-                         "integer >= 1")
-    if not 0 <= cfg["min_visib"] <= 1:
-        raise UsageError(f"bench config field 'min_visib' = {cfg['min_visib']!r}: must be in [0, 1]")
+    for key, rule in _BENCH_RULES.items():
+        cfg[key] = rule.check(cfg[key], key, what="bench config field")
     return cfg
 
 

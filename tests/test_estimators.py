@@ -241,21 +241,25 @@ def test_unknown_name_suggests_the_closest_in_one_line():
     assert "did you mean 'ppf'?" in str(err.value) and "\n" not in str(err.value)
     with pytest.raises(UnknownEstimatorError, match="did you mean 'fgr\\+icp'"):
         make("fgr+ipc")
-    with pytest.raises(UnknownEstimatorError, match="available: fgr, fgr\\+icp, ppf"):
+    with pytest.raises(UnknownEstimatorError, match="unknown estimator 'zzzzzz'; allowed: fgr, fgr\\+icp, ppf"):
         make("zzzzzz")
 
 
 def test_unknown_parameter_names_the_allowed_ones():
-    with pytest.raises(UsageError, match="unknown parameter 'sampling'; allowed: sampling_rate, ") as err:
+    pattern = r"unknown parameter 'sampling' in estimator 'ppf' \(did you mean 'sampling_rate'\?\)"
+    with pytest.raises(UsageError, match=pattern) as err:
         make("ppf", sampling=0.1)
     assert "\n" not in str(err.value)
-    with pytest.raises(UsageError, match="'icp_radius'; allowed: sampling_rate, .*, seed, icp_distance, "):
-        make("ppf-opencv+icp", icp_radius=0.1)
+    # The +icp variant takes the wrapper's parameters too.
+    with pytest.raises(UsageError, match=r"unknown parameter 'qqq' in estimator 'ppf-opencv\+icp'; allowed: "
+                                         "sampling_rate, .*, seed, icp_distance, "):
+        make("ppf-opencv+icp", qqq=0.1)
 
 
 def test_register_validates(monkeypatch):
     monkeypatch.setattr(estimators, "_REGISTRY", dict(estimators._REGISTRY))
-    with pytest.raises(UsageError, match="must be non-empty and not end in"):
+    with pytest.raises(UsageError, match=r"estimator field 'name' = 'mine\+icp': must be a non-empty name not "
+                                         r"ending in '\+icp'"):
         register("mine+icp", "x:Y")
     with pytest.raises(UsageError, match="already registered"):
         register("ppf", "elsewhere:PPF")
@@ -348,8 +352,9 @@ def test_estimator_params_reject_unknown_keys_in_one_line(tmp_path, monkeypatch)
     monkeypatch.setattr(estimators.params, "CONFIG", tmp_path)
     with pytest.raises(UsageError) as err:
         estimator_params("ppf", "pipe")
-    assert "parts.conrod.n_pose is not a parameter; allowed: n_poses, seed" in str(err.value)
+    assert str(err.value) == (f"unknown parameter 'parts.conrod.n_pose' in {tmp_path / 'ppf.yaml'} "
+                              "(did you mean 'parts.conrod.n_poses'?)")
     assert "\n" not in str(err.value)
     (tmp_path / "ppf.yaml").write_text("defaults: {n_poses: 15}\npart: {}\n")
-    with pytest.raises(UsageError, match="unknown section 'part'; allowed: defaults, parts"):
+    with pytest.raises(UsageError, match="unknown section 'part' in .*ppf.yaml \\(did you mean 'parts'\\?\\)"):
         estimator_params("ppf")

@@ -67,7 +67,7 @@ def test_unknown_name_suggests_a_builtin():
 
 
 def test_bad_symmetry_is_rejected():
-    with pytest.raises(UsageError, match="not a rigid motion"):
+    with pytest.raises(UsageError, match="must be a rigid motion"):
         parse_symmetries({"discrete": [[-1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]]}, "x.yaml")
     with pytest.raises(UsageError, match="16 numbers"):
         parse_symmetries({"discrete": [[1, 0, 0]]}, "x.yaml")

@@ -249,7 +249,8 @@ def test_sensors_lists_every_preset(capsys):
     (["--sensor", "kinect"], "did you mean 'kinect-v1'"),
     (["--set", "sensor.effects.dropout.rate=1.5"], "'sensor.effects.dropout.rate' = 1.5: must be a fraction in [0, 1)"),
     (["--set", "sensor.effects.dropuot={}"], "did you mean 'sensor.effects.dropout'"),
-    (["--sensor", "kinect-v1", "--set", "sensor.geometry.projector=null"], "'sensor.geometry.projector' is needed"),
+    (["--sensor", "kinect-v1", "--set", "sensor.geometry.projector=null"],
+     "'sensor.geometry.projector' = None: must be set (the effect 'projector_shadow' needs it)"),
     (["--sensor", "missing.yaml"], "not found"),
 ])
 def test_bad_sensor_input_is_one_line_and_exit_2(argv, words, capsys):

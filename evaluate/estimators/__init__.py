@@ -12,15 +12,15 @@ of its parameter file. Third-party estimators register under the entry-point gro
 which is read only when a name is not among the registered ones.
 """
 
-import difflib
 import importlib
 from dataclasses import dataclass, field
 from functools import reduce
 
 from binsim.errors import UsageError
+from binsim.schema import check_keys, invalid, unknown
 
 from .base import Hypothesis
-from .params import estimator_params
+from .params import file_params
 
 __all__ = ["EstimatorSpec", "Hypothesis", "UnknownEstimatorError", "available", "estimator_params", "make",
            "parse_name", "register", "spec"]
@@ -97,7 +97,7 @@ def register(name, entry_point, kwargs=None, multi_pose=True):
     """
     new = EstimatorSpec(name, entry_point, dict(kwargs or {}), multi_pose)
     if parse_name(name)[1] or not name:
-        raise UsageError(f"estimator name {name!r}: must be non-empty and not end in {ICP_SUFFIX!r}")
+        raise invalid("name", name, f"a non-empty name not ending in '{ICP_SUFFIX}'", what="estimator field")
     if _REGISTRY.get(name, new) != new:
         raise UsageError(f"estimator {name!r} is already registered as {_REGISTRY[name].entry_point}")
     _REGISTRY[name] = new
@@ -148,9 +148,35 @@ def spec(name):
         ep = plugins[base]
         return register(base, ep.value, multi_pose=bool(getattr(ep.load(), "multi_pose", True)))
     known = available() + sorted(set(plugins) | {n + ICP_SUFFIX for n in plugins})
-    hint = difflib.get_close_matches(name, known, n=1)
-    extra = f"did you mean {hint[0]!r}?" if hint else f"available: {', '.join(known)}"
-    raise UnknownEstimatorError(f"unknown estimator {name!r}; {extra}")
+    raise unknown(name, known, what="estimator", error=UnknownEstimatorError)
+
+
+def estimator_params(name, part=None):
+    """
+    Parameters of an estimator for a part: the YAML defaults updated with the part's entries.
+
+    Parameters
+    ----------
+    name : str
+      Estimator name; ``"fgr+icp"`` merges ``fgr.yaml`` and ``icp.yaml``, and
+      for an estimator that refines itself (``"ppf+icp"``) ``ppf.yaml``'s
+      ``icp`` section.
+    part : str or None
+      Part name (``"conrod"``); a part without an entry, or None, gets the defaults.
+
+    Returns
+    -------
+    dict
+      Keyword arguments for ``make(name, **params)``; {} for an estimator without a config file.
+
+    Raises
+    ------
+    UsageError
+      One line naming a section or parameter the file may not hold (see :func:`.params.file_params`).
+    """
+    base, icp = parse_name(name)
+    # Only a +icp name asks the registry: an unregistered name may still have (or lack) a file.
+    return file_params(base, part, icp, own_icp=icp and spec(base).icp_param is not None)
 
 
 def make(name, **params):
@@ -189,9 +215,6 @@ def make(name, **params):
     wrapper = _load(ICP_ENTRY_POINT) if icp else None
     own = [k for k in wrapper.param_names() if k != "estimator"] if icp else []
     if hasattr(cls, "param_names"):  # plugins need not derive from base.Estimator
-        allowed = cls.param_names() + own
-        unknown = sorted(set(params) - set(allowed))
-        if unknown:
-            raise UsageError(f"estimator {name!r}: unknown parameter {unknown[0]!r}; allowed: {', '.join(allowed)}")
+        check_keys(params, cls.param_names() + own, what="parameter", where=f"estimator '{name}'")
     estimator = cls(**{k: v for k, v in params.items() if k not in own})
     return wrapper(estimator, **{k: v for k, v in params.items() if k in own}) if icp else estimator

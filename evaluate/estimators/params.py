@@ -1,11 +1,15 @@
-"""Estimator parameters per part from configs/estimators/<estimator>.yaml, validated."""
+"""Estimator parameters per part from configs/estimators/<estimator>.yaml, validated.
 
-from binsim.schema import load_yaml
-from binsim.errors import UsageError
+This module reads files and knows no estimator: the registry's :func:`estimator_params`
+says which files a name takes.
+"""
+
 from binsim.paths import CONFIG_DIR
+from binsim.schema import check_keys, invalid, load_yaml
 
 CONFIG = CONFIG_DIR / "estimators"
 ICP_CONFIG = "icp"
+SECTIONS = ("defaults", "parts", "icp")
 
 
 def _mappings(path, data, where, allowed=None):
@@ -13,18 +17,17 @@ def _mappings(path, data, where, allowed=None):
     prefix = f"{where}." if where else ""
     defaults = data.get("defaults") or {}
     parts = data.get("parts") or {}
-    if not isinstance(defaults, dict) or not isinstance(parts, dict):
-        raise UsageError(f"{path}: '{prefix}defaults' and '{prefix}parts' must be mappings")
+    for key, value in (("defaults", defaults), ("parts", parts)):
+        if not isinstance(value, dict):
+            raise invalid(f"{prefix}{key}", value, "a mapping", what="section", where=path)
     entries = [(f"{prefix}defaults", defaults)] if where else []
     for name, e in parts.items():
         if not isinstance(e, dict):
-            raise UsageError(f"{path}: {prefix}parts.{name} must be a mapping of parameters")
+            raise invalid(f"{prefix}parts.{name}", e, "a mapping of parameters", what="section", where=path)
         entries.append((f"{prefix}parts.{name}", e))
     names = list(defaults) if allowed is None else allowed
     for label, e in entries:
-        unknown = sorted(set(e) - set(names))
-        if unknown:
-            raise UsageError(f"{path}: {label}.{unknown[0]} is not a parameter; allowed: {', '.join(names)}")
+        check_keys(e, names, what="parameter", prefix=f"{label}.", where=path)
     return defaults, parts
 
 
@@ -40,13 +43,11 @@ def _section(stem, part, icp=False):
     if not path.exists():
         return {}
     data = load_yaml(path)
-    extra = sorted(set(data) - {"defaults", "parts", "icp"})
-    if extra:
-        raise UsageError(f"{path}: unknown section {extra[0]!r}; allowed: defaults, parts, icp")
+    check_keys(data, SECTIONS, what="section", where=path)
     defaults, parts = _mappings(path, data, "")
     icp_section = data.get("icp") or {}
     if not isinstance(icp_section, dict):
-        raise UsageError(f"{path}: 'icp' must be a mapping with 'defaults' and 'parts'")
+        raise invalid("icp", icp_section, "a mapping with 'defaults' and 'parts'", what="section", where=path)
     icp_defaults, icp_parts = _mappings(path, icp_section, "icp", list(defaults))
     params = {**defaults, **(parts.get(part) or {})}
     if icp:
@@ -54,34 +55,33 @@ def _section(stem, part, icp=False):
     return params
 
 
-def estimator_params(name, part=None):
+def file_params(stem, part=None, icp=False, own_icp=False):
     """
-    Parameters of an estimator for a part: the YAML defaults updated with the part's entries.
+    Parameters of an estimator variant for a part, merged from the files in :data:`CONFIG`.
 
     Parameters
     ----------
-    name : str
-      Estimator name; ``"fgr+icp"`` merges ``fgr.yaml`` and ``icp.yaml``, and
-      for an estimator that refines itself (``"ppf+icp"``) ``ppf.yaml``'s
-      ``icp`` section.
+    stem : str
+      The base estimator's file name (``"ppf"``).
     part : str or None
-      Part name (``"conrod"``); a part without an entry, or None, gets the defaults.
+      Part name; a part without an entry, or None, gets the defaults.
+    icp : bool
+      For the ``+icp`` variant.
+    own_icp : bool
+      The estimator refines by ICP itself: the variant takes its file's ``icp``
+      section; otherwise ``icp.yaml`` (the ICP wrapper's) is added.
 
     Returns
     -------
     dict
-      Keyword arguments for ``make(name, **params)``; {} for an estimator without a config file.
+      {} for an estimator without a file.
 
     Raises
     ------
     UsageError
-      One line naming a key that is not among the file's ``defaults``, and the allowed ones.
+      One line naming a section or parameter the file may not hold.
     """
-    from . import parse_name, spec
-
-    base, icp = parse_name(name)
-    own = icp and spec(base).icp_param is not None
-    params = _section(base, part, icp=own)
-    if icp and not own:
+    params = _section(stem, part, icp=icp and own_icp)
+    if icp and not own_icp:
         params.update(_section(ICP_CONFIG, part))
     return params
