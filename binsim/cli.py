@@ -183,7 +183,7 @@ def cmd_sensors(args):
 def cmd_export_bop(args):
     from tqdm import tqdm
 
-    from .bop import DEPTH_SCALE, export
+    from .bop_write import DEPTH_SCALE, export
 
     bars = []  # made at the first scene, so that refused input prints no bar
 

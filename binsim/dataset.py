@@ -1,4 +1,4 @@
-"""The HDF5 dataset file: the one module that knows its layout (docs/format.md).
+"""The HDF5 dataset file: the one module that knows its layout (docs/format.md), and :func:`open` for any dataset.
 
 Writing is crash safe. Each finished scene goes to its own shard file in
 ``<out>.parts/`` (written to a temporary name, then renamed), and the dataset is
@@ -13,7 +13,6 @@ import io
 import json
 import os
 import shutil
-from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
 
@@ -23,8 +22,10 @@ import numpy as np
 import yaml
 
 from . import __version__
+from .bop_read import BopDataset
 from .errors import UsageError
-from .pinhole import Camera, backproject
+from .reader import CLOUD, Reader, Scene, StoredObject
+from .units import file_sha256
 
 FORMAT = "binsim-dataset"
 FORMAT_VERSION = 2
@@ -35,120 +36,7 @@ _COMPRESSED = dict(shuffle=True, **hdf5plugin.Zstd(clevel=1))
 _SCENE_ARRAYS = ("depth", "instance", "K", "T_world_camera", "gt_T_camera_object", "gt_T_world_object",
                  "visib_fract", "px_visib", "px_all")
 _OPTIONAL_ARRAYS = ("depth_clean", "normals")
-_CLOUD = ("points", "pixel")  # stored in version 1 only
 _PACKAGES = ("numpy", "scipy", "h5py", "trimesh", "open3d", "pybullet", "coacd", "manifold3d", "hdf5plugin")
-
-
-class _Cloud:
-    """``Scene.points`` / ``Scene.pixel``: as given, else back-projected from ``depth`` on first use.
-
-    A dataclass field whose default is a descriptor hands ``__init__`` values to ``__set__``
-    ("descriptor-typed fields" in the dataclasses docs), so ``Scene(..., points=p, pixel=q)``
-    and ``dataclasses.replace(scene, points=p, pixel=q)`` (a cropped view) store them as given.
-    """
-
-    def __set_name__(self, owner, name):
-        self.name = name
-
-    def __get__(self, scene, owner=None):
-        if scene is None:
-            return None  # the field's default: derived on read
-        if scene.__dict__.get(self.name) is None:
-            h, w = scene.depth.shape
-            derived = backproject(scene.depth, Camera(scene.K, w, h, scene.T_world_camera))
-            for name, value in zip(_CLOUD, derived):
-                if scene.__dict__.get(name) is None:
-                    scene.__dict__[name] = value
-        return scene.__dict__[self.name]
-
-    def __set__(self, scene, value):
-        scene.__dict__[self.name] = value
-
-
-@dataclass
-class Scene:
-    """One shot of one pile. Shapes: H x W image, N valid points, K parts.
-
-    Attributes
-    ----------
-    depth : (H, W) float32
-        Z-depth as the sensor returned it, metres, 0 = no return.
-    instance : (H, W) int16
-        -1 = bin/background, k = ground-truth row k.
-    K : (3, 3) float64
-    T_world_camera : (4, 4) float64
-    gt_object : (K,) str
-    gt_T_camera_object, gt_T_world_object : (K, 4, 4) float64
-    visib_fract : (K,) float32
-    px_visib, px_all : (K,) int32
-    attrs : dict
-        seed, n_dropped, settle_steps, sensor (the preset name).
-    normals : (N, 3) float32 or None
-    depth_clean : (H, W) float32 or None
-        The exact Z-depth of the first surface, before any sensor effect (None in older files).
-    points : (N, 3) float32
-        Valid pixels' points, camera frame, row-major pixel order: ``backproject(depth, K)``,
-        computed on first access and kept (stored in version-1 files), unless given.
-    pixel : (N,) int32
-        Flat pixel index ``v * W + u`` of each point.
-    """
-
-    depth: np.ndarray
-    instance: np.ndarray
-    K: np.ndarray
-    T_world_camera: np.ndarray
-    gt_object: list
-    gt_T_camera_object: np.ndarray
-    gt_T_world_object: np.ndarray
-    visib_fract: np.ndarray
-    px_visib: np.ndarray
-    px_all: np.ndarray
-    attrs: dict = field(default_factory=dict)
-    normals: np.ndarray = None
-    depth_clean: np.ndarray = None
-    index: int = -1
-    points: np.ndarray = _Cloud()
-    pixel: np.ndarray = _Cloud()
-
-
-@dataclass
-class StoredObject:
-    """
-    A part as stored in a dataset: enough to score and to fit estimators.
-
-    ``diameter`` is BOP's (the largest vertex-to-vertex distance, metres);
-    ``bbox_diagonal`` is the thesis' diam(M) (Lef 2019, eq. 2.6), which PPF's
-    sampling steps are relative to.
-    """
-
-    name: str
-    mesh_vertices: np.ndarray
-    mesh_faces: np.ndarray
-    model_points: np.ndarray
-    model_normals: np.ndarray
-    diameter: float
-    symmetries: dict
-    units_in: str
-    source_sha256: str
-
-    @property
-    def bbox_diagonal(self):
-        """Diagonal of the axis-aligned bounding box of the mesh in its own frame, metres."""
-        v = np.asarray(self.mesh_vertices, dtype=np.float64)
-        return float(np.linalg.norm(v.max(axis=0) - v.min(axis=0)))
-
-
-def plain(x):
-    """A value from HDF5 attributes or numpy as plain JSON data (arrays as lists, bytes and paths as str)."""
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, bytes):
-        return x.decode()
-    if isinstance(x, Path):
-        return str(x)
-    return x
 
 
 def scene_name(index):
@@ -208,7 +96,8 @@ def scene_from_shard(data):
 
 
 def _read_scene(g):
-    arrays = {name: g[name][()] for name in _SCENE_ARRAYS + _OPTIONAL_ARRAYS + _CLOUD if name in g}
+    # CLOUD: the points and pixels version-1 files store; version 2 derives them on access.
+    arrays = {name: g[name][()] for name in _SCENE_ARRAYS + _OPTIONAL_ARRAYS + CLOUD if name in g}
     return Scene(**arrays, gt_object=[s.decode() if isinstance(s, bytes) else s for s in g["gt_object"][()]],
                  attrs=dict(g.attrs), index=int(g.name.rsplit("/", 1)[1]))
 
@@ -332,10 +221,11 @@ class DatasetWriter:
         shutil.rmtree(self.parts)
 
 
-class Dataset:
-    """Read access to a dataset file; scenes are loaded one at a time.
+class Dataset(Reader):
+    """A binsim dataset file opened for reading (:class:`binsim.reader.Reader`); scenes are loaded one at a time.
 
-    Use :func:`open`. Iterating yields :class:`Scene` objects in index order.
+    Use :func:`open`. ``attrs`` are the file's root attributes, ``config`` the resolved
+    config it was made with; ``sha256()`` is the digest of the file's bytes.
     """
 
     def __init__(self, path):
@@ -376,22 +266,15 @@ class Dataset:
                 total[key] = total.get(key, 0) + array.id.get_storage_size()
         return {k: v / len(self) for k, v in sorted(total.items(), key=lambda kv: -kv[1])}
 
-    def __getitem__(self, i):
-        if not 0 <= i < len(self):
-            raise IndexError(f"scene {i} out of range 0..{len(self) - 1}")
+    def _scene(self, i):
         return _read_scene(self._f["scenes"][self._names[i]])
 
-    def __iter__(self):
-        return (self[i] for i in range(len(self)))
+    def sha256(self):
+        """Hex SHA-256 of the file's bytes."""
+        return file_sha256(self.path)
 
     def close(self):
         self._f.close()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
 
 
 def _read_object(name, g):
@@ -412,10 +295,7 @@ def open(path):  # noqa: A001 - mirrors h5py.File / builtins.open for a dataset
 
     Returns
     -------
-    Dataset or binsim.bop.BopDataset
+    binsim.reader.Reader
+        A :class:`Dataset`, or a :class:`binsim.bop_read.BopDataset` for a directory.
     """
-    if Path(path).is_dir():
-        from .bop import BopDataset  # bop builds on this module
-
-        return BopDataset(path)
-    return Dataset(path)
+    return BopDataset(path) if Path(path).is_dir() else Dataset(path)

@@ -1,6 +1,5 @@
 """Load a CAD part (built-in name, sidecar or bare mesh) into an ObjectModel in metres."""
 
-import hashlib
 import logging
 import os
 import tempfile
@@ -16,6 +15,7 @@ from . import collision
 from .errors import UsageError
 from .schema import Number, check_keys, invalid, load_yaml, unknown
 from .paths import CAD_DIR
+from .units import file_sha256
 
 log = logging.getLogger("binsim")
 
@@ -203,11 +203,6 @@ def repair(mesh):
         notes.append("filled holes" if mesh.is_watertight else "not watertight (holes left open)")
     trimesh.repair.fix_normals(mesh)
     return mesh, notes
-
-
-def file_sha256(path):
-    """Hex SHA-256 of a file's bytes."""
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def cache_dirs():

@@ -1,16 +1,17 @@
 """The benchmark job: run estimators on a dataset, write BOP results, score, summarise."""
 
-import hashlib
 import json
 from pathlib import Path
 
 import numpy as np
 
 from binsim import dataset as ds_mod
+from binsim.bop_read import locate
 from binsim.schema import Number, check_keys, load_yaml
 from binsim.errors import UsageError
 from binsim import parallel
 from binsim.paths import CONFIG_DIR
+from binsim.units import file_sha256
 
 from . import estimators as est_mod
 from . import results, runner
@@ -66,14 +67,6 @@ def parse_scenes(text, n):
     return sorted(set(out))
 
 
-def file_sha256(path, chunk=1 << 22):
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        while block := f.read(chunk):
-            h.update(block)
-    return h.hexdigest()
-
-
 def dataset_sha256(path):
     """SHA-256 of a dataset: the .h5 file's bytes, or what a BOP directory's reader reads (paths and bytes)."""
     if Path(path).is_dir():
@@ -85,8 +78,6 @@ def dataset_sha256(path):
 def dataset_name(path):
     """A dataset's name in file names: the .h5 file's stem, or a BOP dataset's root folder name."""
     if Path(path).is_dir():
-        from binsim.bop import locate
-
         return locate(path)[0].name
     return Path(path).stem
 

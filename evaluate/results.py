@@ -7,19 +7,23 @@ from pathlib import Path
 
 import numpy as np
 
-from binsim.bop import object_ids
-from binsim.dataset import plain
 from binsim.errors import UsageError
+from binsim.reader import plain
+from binsim.units import pose_from_bop, pose_to_bop
 
 BOP_FIELDS = ["scene_id", "im_id", "obj_id", "score", "R", "t", "time"]
 
 
 def dataset_ids(data):
-    """BOP ids of an open dataset's objects and scenes.
+    """BOP ids of an open dataset's objects and scenes (:attr:`binsim.reader.Reader.obj_ids`, ``image_ids``).
 
-    A BOP dataset has its own. A binsim dataset numbers its parts by
-    :func:`object_ids` and scene ``i`` is image ``(scene_id i, im_id 0)``, the ids
+    A BOP dataset has its own. A binsim dataset numbers its parts from 1 in
+    sorted name order and scene ``i`` is image ``(scene_id i, im_id 0)``, the ids
     ``binsim export-bop`` gives it, so results match the exported dataset.
+
+    Parameters
+    ----------
+    data : binsim.reader.Reader
 
     Returns
     -------
@@ -28,9 +32,7 @@ def dataset_ids(data):
     image_ids : list of (int, int)
         ``(scene_id, im_id)`` of each scene index.
     """
-    obj_ids = getattr(data, "obj_ids", None) or object_ids(data.objects)
-    image_ids = getattr(data, "image_ids", None) or [(i, 0) for i in range(len(data))]
-    return dict(obj_ids), [tuple(ids) for ids in image_ids]
+    return dict(data.obj_ids), list(data.image_ids)
 
 
 def atomic_write_text(path, text):
@@ -54,9 +56,8 @@ def write_bop_csv(path, rows):
     """
     lines = [",".join(BOP_FIELDS)]
     for r in rows:
-        T = np.asarray(r["T"], dtype=float)
-        R = " ".join(f"{v:.9g}" for v in T[:3, :3].ravel())
-        t = " ".join(f"{v:.6f}" for v in T[:3, 3] * 1000.0)
+        R, t = pose_to_bop(r["T"])
+        R, t = " ".join(f"{v:.9g}" for v in R), " ".join(f"{v:.6f}" for v in t)
         lines.append(f"{r['scene_id']},{r['im_id']},{r['obj_id']},{r['score']:.9g},{R},{t},{r['time']:.6f}")
     atomic_write_text(path, "\n".join(lines) + "\n")
 
@@ -81,10 +82,7 @@ def read_bop_csv(path):
             raise UsageError(f"{path}: not a BOP results CSV (missing columns {', '.join(sorted(missing))})")
         for line, row in enumerate(reader, start=2):
             try:
-                R = np.array(row["R"].split(), dtype=float).reshape(3, 3)
-                t = np.array(row["t"].split(), dtype=float).reshape(3) / 1000.0
-                T = np.eye(4)
-                T[:3, :3], T[:3, 3] = R, t
+                T = pose_from_bop(row["R"].split(), row["t"].split())
                 out.append({"scene_id": int(row["scene_id"]), "im_id": int(row["im_id"]),
                             "obj_id": int(row["obj_id"]), "score": float(row["score"]), "T": T,
                             "time": float(row["time"])})

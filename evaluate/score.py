@@ -3,12 +3,12 @@
 import numpy as np
 
 from binsim.objects import scale_symmetries
+from binsim.units import MM
 
 from .recall import (bop_mssd_recall, error_histograms, evaluate_scene, group_by_object, recall_curves,
                      top1_recall, total_recall)
 from .symmetry import symmetry_transforms
 
-MM = 1000.0
 # Model points used for scoring: the cost matrix's nearest-neighbour queries grow with them,
 # and 1000 points resolve costs far below the 40 mm operating point.
 SCORE_POINTS = 1000

@@ -9,10 +9,11 @@ import pytest
 import trimesh
 from scipy.spatial.distance import pdist
 
-from binsim import bop, dataset
+from binsim import bop_format, bop_read, bop_write, dataset
 from binsim.cli import main as binsim_main
 from binsim.config import DEFAULT_SCENE
 from binsim.schema import load_yaml
+from binsim.units import pose_from_bop
 from binsim.generate import generate, make_setup
 from binsim.objects import load_object
 from conftest import point_mesh_distances, tiny_config
@@ -73,7 +74,7 @@ def _symmetry_arrays(sym):
 def test_export_then_import_restores_the_dataset(exported, capsys):
     h5, root = exported
     with dataset.open(h5) as a, dataset.open(root) as b, dataset.open(root / "test") as c:
-        assert isinstance(b, bop.BopDataset) and len(a) == len(b) == len(c) == 2
+        assert isinstance(b, bop_read.BopDataset) and len(a) == len(b) == len(c) == 2
         assert b.image_ids == c.image_ids == [(0, 0), (1, 0)]
         assert b.config == a.config and b.attrs["seed"] == a.attrs["seed"] and b.attrs["split"] == "test"
         assert b.obj_ids == {"conrod": 1, "pipe": 2}
@@ -154,7 +155,7 @@ def test_files_follow_the_bop_format(ideal):
         assert set(cam) == {"cam_K", "depth_scale", "cam_R_w2c", "cam_t_w2c"} and cam["depth_scale"] == 0.1
         K = np.reshape(cam["cam_K"], (3, 3))
         assert np.array_equal(K, scene.K)
-        T_w2c = bop.pose_from_bop(cam["cam_R_w2c"], cam["cam_t_w2c"])
+        T_w2c = pose_from_bop(cam["cam_R_w2c"], cam["cam_t_w2c"])
         assert np.allclose(T_w2c @ scene.T_world_camera, np.eye(4), atol=1e-9)
         depth = cv2.imread(str(folder / "depth" / "000000.png"), cv2.IMREAD_UNCHANGED)
         assert depth.dtype == np.uint16 and depth.shape == (256, 320)
@@ -233,15 +234,15 @@ def _merge_into_one_scene(root, out):
     shutil.rmtree(out / "binsim_model_points")
     (out / "binsim_info.json").unlink()
     first, second = out / "test" / "000000", out / "test" / "000001"
-    for name in bop.SCENE_FILES:
+    for name in bop_format.SCENE_FILES:
         merged = {**_json(first / name), "1": _json(second / name)["0"]}
         (first / name).write_text(json.dumps(merged))
     for sub in ("depth", "mask", "mask_visib"):
         for p in (second / sub).iterdir():
             p.rename(first / sub / p.name.replace("000000", "000001", 1))
     shutil.rmtree(second)
-    targets = _json(out / bop.TARGETS)
-    (out / bop.TARGETS).write_text(json.dumps([{**t, "scene_id": 0, "im_id": t["scene_id"]} for t in targets]))
+    targets = _json(out / bop_format.TARGETS)
+    (out / bop_format.TARGETS).write_text(json.dumps([{**t, "scene_id": 0, "im_id": t["scene_id"]} for t in targets]))
     return out
 
 
@@ -289,10 +290,10 @@ def test_an_interrupted_export_leaves_nothing(exported, tmp_path, monkeypatch):
             raise KeyboardInterrupt
         return real(*args)
 
-    real = bop._write_scene
-    monkeypatch.setattr(bop, "_write_scene", fail_second)
+    real = bop_write._write_scene
+    monkeypatch.setattr(bop_write, "_write_scene", fail_second)
     with pytest.raises(KeyboardInterrupt):
-        bop.export(h5, out)
+        bop_write.export(h5, out)
     assert list(tmp_path.iterdir()) == []
     monkeypatch.undo()
     out.mkdir()

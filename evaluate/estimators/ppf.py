@@ -10,6 +10,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from binsim.errors import UsageError
+from binsim.units import MM
 
 from .base import MIN_SCENE_POINTS, Estimator, ranked
 from .pose_clustering import cluster_poses
@@ -401,7 +402,7 @@ class PPF(Estimator):
         if self.filter:
             occluded, inconsistent = depth_classes(posed, mask, np.asarray(scene.depth, dtype=np.float64),
                                                    np.asarray(scene.K, dtype=np.float64),
-                                                   self.filter_threshold_mm / 1000.0, self.d_dist_ / 2)
+                                                   self.filter_threshold_mm / MM, self.d_dist_ / 2)
             keep = (occluded <= MAX_OCCLUDED) & (inconsistent <= MAX_INCONSISTENT)
         order = np.flatnonzero(keep)[np.argsort(-score[keep], kind="stable")]
         if self.suppress_duplicates:

@@ -1,0 +1,199 @@
+"""Write a binsim dataset as a BOP dataset (the layout of :mod:`binsim.bop_format`): ``binsim export-bop``."""
+
+import json
+import os
+import shutil
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import open3d as o3d
+import trimesh
+
+from . import __version__
+from .bop_format import INFO, POINTS_DIR, SCENE_FILES, SPLIT, TARGETS, model_file
+from .camera import silhouette
+from .dataset import Dataset
+from .errors import UsageError
+from .objects import scale_symmetries
+from .pinhole import Camera
+from .reader import plain
+from .units import MM, pose_to_bop
+
+# Depth PNG unit in mm: 0.1 mm steps, so a uint16 holds depths up to 6.5535 m.
+DEPTH_SCALE = 0.1
+
+
+def _write_json(path, content):
+    """JSON as bop_toolkit writes it: one top-level entry per line."""
+    if isinstance(content, dict):
+        lines = [f"  {json.dumps(str(k))}: {json.dumps(v, sort_keys=True)}" for k, v in content.items()]
+        text = "{\n" + ",\n".join(lines) + "\n}\n"
+    else:
+        text = "[\n" + ",\n".join(f"  {json.dumps(v, sort_keys=True)}" for v in content) + "\n]\n"
+    Path(path).write_text(text)
+
+
+def _write_png(path, image):
+    if not o3d.t.io.write_image(str(path), o3d.t.geometry.Image(o3d.core.Tensor(np.ascontiguousarray(image)))):
+        raise OSError(f"could not write {path}")
+
+
+def _bbox(mask):
+    """``[x, y, width, height]`` of a mask's pixels; ``[-1, -1, -1, -1]`` when empty, as bop_toolkit."""
+    v, u = np.nonzero(mask)
+    if len(u) == 0:
+        return [-1, -1, -1, -1]
+    return [int(u.min()), int(v.min()), int(u.max() - u.min() + 1), int(v.max() - v.min() + 1)]
+
+
+def depth_to_png(depth, where):
+    """Z-depth in metres as uint16 PNG values in units of :data:`DEPTH_SCALE` mm (0 = no return)."""
+    q = np.round(depth.astype(np.float64) * (MM / DEPTH_SCALE))
+    if q.max(initial=0) > np.iinfo(np.uint16).max:
+        limit = np.iinfo(np.uint16).max * DEPTH_SCALE / MM
+        raise UsageError(f"{where}: depth {depth.max():.4f} m exceeds the {limit} m a uint16 depth PNG holds "
+                         f"at depth_scale {DEPTH_SCALE} mm")
+    return q.astype(np.uint16)
+
+
+def export(dataset_path, out_dir, split="test", overwrite=False, progress=None):
+    """Write a binsim dataset as a BOP dataset.
+
+    Parameters
+    ----------
+    dataset_path : path
+        binsim dataset (.h5).
+    out_dir : path
+        BOP dataset root to make. It is written as ``<out_dir>.tmp`` and renamed when
+        complete, so an interrupted export leaves no partial dataset.
+    split : str
+        Split folder: ``train``, ``val`` or ``test``, optionally with a ``_TYPE`` suffix.
+        Test splits also get ``test_targets_bop19.json``.
+    overwrite : bool
+        Replace an existing ``out_dir``.
+    progress : callable or None
+        ``progress(done, total)`` after each scene.
+
+    Returns
+    -------
+    dict
+        ``scenes``, ``instances``, ``files`` and ``size_bytes`` of the dataset written.
+    """
+    out = Path(out_dir)
+    if not SPLIT.fullmatch(split):
+        raise UsageError(f"--split {split!r}: must be train, val or test, optionally with _TYPE "
+                         "(e.g. test_primesense)")
+    if out.exists() and not overwrite:
+        raise UsageError(f"{out} exists; pass --overwrite to replace it")
+    if Path(dataset_path).is_dir():
+        raise UsageError(f"{dataset_path} is a directory; export-bop reads a binsim dataset file (.h5)")
+    with Dataset(dataset_path) as data:
+        tmp = out.with_name(out.name + ".tmp")
+        if tmp.exists():  # left by an export that was killed
+            shutil.rmtree(tmp)
+        try:
+            stats = _write_dataset(data, tmp, split, progress)
+            old = out.with_name(out.name + ".old")
+            shutil.rmtree(old, ignore_errors=True)
+            if out.exists():
+                os.replace(out, old)
+            os.replace(tmp, out)
+            shutil.rmtree(old, ignore_errors=True)
+        finally:
+            if tmp.exists():
+                shutil.rmtree(tmp)
+    return stats
+
+
+def _write_dataset(data, root, split, progress):
+    ids = data.obj_ids
+    meshes = _write_models(data.objects, ids, root)
+    scenes_attrs, targets, instances = {}, [], 0
+    for i in range(len(data)):
+        scene = data[i]
+        instances += len(scene.gt_object)
+        _write_scene(scene, i, root / split / f"{i:06d}", ids, meshes)
+        scenes_attrs[i] = {k: plain(v) for k, v in scene.attrs.items()}
+        for obj_id, count in sorted(Counter(ids[g] for g in scene.gt_object).items()):
+            targets.append({"im_id": 0, "inst_count": count, "obj_id": obj_id, "scene_id": i})
+        if progress:
+            progress(i + 1, len(data))
+    cam = data.config["camera"]  # every binsim scene has this camera
+    _write_json(root / "camera.json", {**{k: cam[k] for k in ("cx", "cy", "fx", "fy", "height", "width")},
+                                       "depth_scale": DEPTH_SCALE})
+    if split.startswith("test"):
+        _write_json(root / TARGETS, targets)
+    info = {"format": "binsim-bop", "binsim_version": __version__, "split": split,
+            "objects": {str(ids[n]): {"name": n, "units_in": o.units_in, "source_sha256": o.source_sha256}
+                        for n, o in data.objects.items()},
+            "attrs": {k: plain(v) for k, v in data.attrs.items() if k not in ("config", "format", "format_version")},
+            "config": data.config, "scenes": scenes_attrs}
+    (root / INFO).write_text(json.dumps(info, indent=1, sort_keys=True) + "\n")
+    files = [p for p in root.rglob("*") if p.is_file()]
+    return {"scenes": len(data), "instances": instances, "files": len(files),
+            "size_bytes": sum(p.stat().st_size for p in files)}
+
+
+def _write_points_ply(path, points, normals):
+    """Points [m] as ASCII PLY in mm with normals; doubles, so float32 metres read back exactly."""
+    header = ["ply", "format ascii 1.0", f"element vertex {len(points)}",
+              *[f"property double {p}" for p in ("x", "y", "z", "nx", "ny", "nz")], "end_header"]
+    with open(path, "w") as f:
+        f.write("\n".join(header) + "\n")
+        np.savetxt(f, np.hstack([np.asarray(points, np.float64) * MM, normals]), fmt="%.17g")
+
+
+def _write_models(objects, ids, root):
+    """The models in mm with vertex normals and models_info.json, in ``models/`` and (for bop_toolkit's
+    error computation) ``models_eval/``, plus binsim's model points; returns the meshes in metres by name."""
+    folders = [root / d for d in ("models", "models_eval", POINTS_DIR)]
+    for folder in folders:
+        folder.mkdir(parents=True)
+    meshes, info = {}, {}
+    for name in sorted(objects, key=ids.get):
+        o = objects[name]
+        meshes[name] = trimesh.Trimesh(o.mesh_vertices, o.mesh_faces, process=False)
+        mm = trimesh.Trimesh(o.mesh_vertices * MM, o.mesh_faces, process=False)
+        ply = trimesh.exchange.ply.export_ply(mm, encoding="ascii", vertex_normal=True)
+        for folder in folders[:2]:
+            (folder / model_file(ids[name])).write_bytes(ply)
+        _write_points_ply(folders[2] / model_file(ids[name]), o.model_points, o.model_normals)
+        lo, size = mm.vertices.min(axis=0), np.ptp(mm.vertices, axis=0)
+        entry = {"diameter": o.diameter * MM, **{f"min_{a}": float(v) for a, v in zip("xyz", lo)},
+                 **{f"size_{a}": float(v) for a, v in zip("xyz", size)}}
+        sym = scale_symmetries(o.symmetries, MM)
+        # Published BOP files carry the symmetry fields only for symmetric objects.
+        if sym["discrete"]:
+            entry["symmetries_discrete"] = sym["discrete"]
+        if sym["continuous"]:
+            entry["symmetries_continuous"] = sym["continuous"]
+        info[ids[name]] = entry
+    for folder in folders[:2]:
+        _write_json(folder / "models_info.json", info)
+    return meshes
+
+
+def _write_scene(scene, scene_id, folder, ids, meshes):
+    """One binsim scene as BOP scene ``scene_id`` with the single image 0."""
+    for sub in ("depth", "mask", "mask_visib"):
+        (folder / sub).mkdir(parents=True)
+    h, w = scene.depth.shape
+    camera = Camera(scene.K, w, h, scene.T_world_camera)
+    _write_png(folder / "depth" / "000000.png", depth_to_png(scene.depth, f"scene {scene_id}"))
+    R_w2c, t_w2c = pose_to_bop(np.linalg.inv(scene.T_world_camera))
+    camera_entry = {"cam_K": scene.K.ravel().tolist(), "depth_scale": DEPTH_SCALE, "cam_R_w2c": R_w2c,
+                    "cam_t_w2c": t_w2c}
+    gt, gt_info = [], []
+    for k, name in enumerate(scene.gt_object):
+        mask = silhouette(camera, meshes[name], scene.gt_T_camera_object[k])
+        visib = scene.instance == k  # binsim: where the sensor returned this part (dropouts excluded)
+        _write_png(folder / "mask" / f"000000_{k:06d}.png", mask.astype(np.uint8) * 255)
+        _write_png(folder / "mask_visib" / f"000000_{k:06d}.png", visib.astype(np.uint8) * 255)
+        R, t = pose_to_bop(scene.gt_T_camera_object[k])
+        gt.append({"cam_R_m2c": R, "cam_t_m2c": t, "obj_id": ids[name]})
+        gt_info.append({"bbox_obj": _bbox(mask), "bbox_visib": _bbox(visib), "px_count_all": int(mask.sum()),
+                        "px_count_valid": int((mask & (scene.depth > 0)).sum()),
+                        "px_count_visib": int(visib.sum()), "visib_fract": float(scene.visib_fract[k])})
+    for name, entry in zip(SCENE_FILES, (camera_entry, gt, gt_info)):  # the image's entry, im_id 0
+        _write_json(folder / name, {0: entry})
