@@ -62,7 +62,7 @@ def main(argv=None):
 
     from binsim import dataset
     from evaluate.estimators import make
-    from evaluate.runner import crop_scene
+    from evaluate.estimators.preprocess import crop_scene
 
     o3d.utility.set_max_threads(1)
     cv2.setNumThreads(1)

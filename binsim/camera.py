@@ -231,3 +231,26 @@ def silhouette(camera, mesh, T_camera_object):
         t = _tensor_scene([part]).cast_rays(o3d.core.Tensor(pixel_rays(camera, window)))["t_hit"].numpy()
         mask[v0:v0 + h, u0:u0 + w] = np.isfinite(t)
     return mask
+
+
+def first_hits(camera, meshes, T_camera_object):
+    """Which mesh each pixel sees first, the meshes alone in the scene (no bin).
+
+    Parameters
+    ----------
+    camera : Camera
+    meshes : list of trimesh.Trimesh
+        Each mesh in its own frame, metres.
+    T_camera_object : (K, 4, 4) float
+        Their poses.
+
+    Returns
+    -------
+    (H, W) int16
+        Index of the mesh hit first, ``BACKGROUND`` for none.
+    """
+    parts = [_in_camera(m, T) for m, T in zip(meshes, T_camera_object)]
+    if not parts:
+        return np.full((camera.height, camera.width), BACKGROUND, dtype=np.int16)
+    _, instance, _ = cast(_tensor_scene(parts), pixel_rays(camera), len(parts), normals=False)
+    return instance

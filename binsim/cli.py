@@ -88,9 +88,7 @@ def cmd_generate(args):
     import numpy as np
     from tqdm import tqdm
 
-    from . import config as config_mod
-    from .generate import generate, make_setup
-    from .objects import load_object
+    from .generate import generate, prepare
 
     if args.scenes < 1:
         raise UsageError(f"--scenes {args.scenes}: must be >= 1")
@@ -98,14 +96,8 @@ def cmd_generate(args):
         raise UsageError("--resume and --overwrite exclude each other")
     parallel.check_executor(args.executor, args.workers, args.address)
     workers = args.workers or (parallel.available_cpus() if args.executor == "local" else None)
-    cfg = config_mod.resolve(args.config, args.set, seed=args.seed, sensor=args.sensor)
-    cfg["objects"] = list(args.object)
-    models = [load_object(o, units=args.units, n_points=cfg["model_points"], seed=cfg["seed"]) for o in args.object]
-    names = [m.name for m in models]
-    if len(set(names)) != len(names):
-        raise UsageError(f"--object: parts must have distinct names, got {names}")
-    out = args.out or Path("datasets") / f"{'+'.join(names)}.h5"
-    setup = make_setup(cfg, models)
+    setup = prepare(args.object, args.config, args.set, seed=args.seed, sensor=args.sensor, units=args.units)
+    out = args.out or Path("datasets") / f"{'+'.join(m.name for m in setup.models)}.h5"
     bar = tqdm(total=args.scenes, unit="scene", disable=args.quiet, desc=f"generate {out.name}")
 
     def progress(info, t):

@@ -7,10 +7,11 @@ from pathlib import Path
 import numpy as np
 
 from . import camera as cam
+from . import config as config_mod
 from . import parallel, sensors, simulate
 from .dataset import DatasetWriter, Scene, scene_from_shard, shard_bytes
 from .errors import UsageError
-from .objects import read_mesh, repair
+from .objects import load_object, read_mesh, repair
 
 
 @dataclass
@@ -38,6 +39,32 @@ def make_setup(config, models):
         raise UsageError(f"config field 'camera': {e}") from None
     static = [bin_mesh if bin_mesh is not None else simulate.box_bin(config["bin"]["inner"], config["bin"]["wall"])]
     return Setup(config, list(models), camera, bin_mesh, static)
+
+
+def prepare(objects, config_file=None, sets=(), seed=None, sensor=None, units=None):
+    """The setup of a run from parts and a scene config, as ``binsim generate`` makes it.
+
+    Parameters
+    ----------
+    objects : list of str
+        Built-in part names or mesh files (:func:`binsim.objects.load_object`).
+    config_file, sets, seed, sensor
+        The config layers of :func:`binsim.config.resolve`.
+    units : str or None
+        Units of mesh files without a sidecar.
+
+    Returns
+    -------
+    Setup
+        Its ``config["objects"]`` lists ``objects`` as given.
+    """
+    cfg = config_mod.resolve(config_file, sets, seed=seed, sensor=sensor)
+    cfg["objects"] = list(objects)
+    models = [load_object(o, units=units, n_points=cfg["model_points"], seed=cfg["seed"]) for o in objects]
+    names = [m.name for m in models]
+    if len(set(names)) != len(names):
+        raise UsageError(f"--object: parts must have distinct names, got {names}")
+    return make_setup(cfg, models)
 
 
 def scene_rng(seed, index):

@@ -110,6 +110,14 @@ class StoredObject:
     units_in: str
     source_sha256: str
 
+    @classmethod
+    def from_model(cls, model):
+        """The part as a dataset would store it, from a loaded ``binsim.objects.ObjectModel`` (no file)."""
+        return cls(name=model.name, mesh_vertices=np.asarray(model.mesh.vertices),
+                   mesh_faces=np.asarray(model.mesh.faces), model_points=model.model_points,
+                   model_normals=model.model_normals, diameter=model.diameter, symmetries=model.symmetries,
+                   units_in=model.units_in, source_sha256=model.source_sha256)
+
     @property
     def bbox_diagonal(self):
         """Diagonal of the axis-aligned bounding box of the mesh in its own frame, metres."""

@@ -11,24 +11,21 @@ from binsim.schema import Number, check_keys, load_yaml
 from binsim.errors import UsageError
 from binsim import parallel
 from binsim.paths import CONFIG_DIR
-from binsim.units import file_sha256
 
 from . import estimators as est_mod
-from . import results, runner
-from .estimators import params as est_params
+from . import operating_point, results, runner
+from .operating_point import OperatingPoint
 from .score import object_tables, scene_records, summarize
 
 DEFAULT_BENCH = CONFIG_DIR / "bench" / "default.yaml"
 _VERSIONS = ("binsim", "numpy", "scipy", "open3d", "opencv-contrib-python-headless", "h5py")
 
 
-# Bench config field -> allowed numbers.
+# Bench config field -> allowed numbers; the operating point's fields are checked by its own rules.
 _BENCH_RULES = {
     "workers": Number(min=1, integer=True, null="all CPUs"),
     "timeout": Number(min=0, min_open=True, unit="s"),
-    "tau_trans": Number(min=0, min_open=True, unit="mm"),
-    "tau_rot": Number(min=0, min_open=True, unit="degrees"),
-    "min_visib": Number(min=0, max=1),
+    **operating_point.RULES,
 }
 
 
@@ -69,10 +66,8 @@ def parse_scenes(text, n):
 
 def dataset_sha256(path):
     """SHA-256 of a dataset: the .h5 file's bytes, or what a BOP directory's reader reads (paths and bytes)."""
-    if Path(path).is_dir():
-        with ds_mod.open(path) as data:
-            return data.sha256()
-    return file_sha256(path)
+    with ds_mod.open(path) as data:
+        return data.sha256()
 
 
 def dataset_name(path):
@@ -94,23 +89,6 @@ def variant_names(names, with_icp):
             if v not in variants:
                 variants.append(v)
     return bases, variants
-
-
-def variant_params(name, part, params_file=None):
-    """Parameters of an estimator (variant) for a part: :func:`evaluate.estimators.estimator_params`,
-    or the same merge of ``params_file`` (a file in the format of ``configs/estimators/<base>.yaml``,
-    such as ``bench tune``'s ``best.yaml``) in place of the base's config file.
-    """
-    if params_file is None:
-        return est_mod.estimator_params(name, part)
-    base, icp = est_mod.parse_name(name)
-    own = icp and est_mod.spec(base).icp_param is not None
-    # The config directory joined with an absolute path is that path: the file is read and
-    # validated exactly as a config file.
-    params = est_params._section(str(Path(params_file).resolve().with_suffix("")), part, icp=own)
-    if icp and not own:
-        params.update(est_params._section(est_params.ICP_CONFIG, part))
-    return params
 
 
 def parse_params_files(items, bases):
@@ -135,8 +113,8 @@ def parse_params_files(items, bases):
 
 def make_job(base, data_path, objects, with_icp, params_file=None):
     """The plain-data description of an estimator run that a worker process needs."""
-    params = {o: variant_params(base, o, params_file) for o in objects}
-    variant = {o: variant_params(base + est_mod.ICP_SUFFIX, o, params_file) for o in objects}
+    params = {o: est_mod.estimator_params(base, o, params_file) for o in objects}
+    variant = {o: est_mod.estimator_params(base + est_mod.ICP_SUFFIX, o, params_file) for o in objects}
     job = {"data": str(data_path), "estimator": base, "params": params, "with_icp": with_icp}
     if est_mod.spec(base).icp_param:  # the +icp variant is an estimator of its own
         return {**job, "icp_params": variant}
@@ -149,8 +127,8 @@ def _csv_name(variant, data_path):
 
 
 def run_benchmark(names, data_path, out_dir, scenes=None, workers=1, timeout=None, resume=False,
-                  overwrite=False, with_icp=True, tau_trans=40.0, tau_rot=30.0, min_visib=0.1,
-                  progress=None, executor="local", address=None, params_files=None):
+                  overwrite=False, with_icp=True, op=OperatingPoint(), progress=None, executor="local",
+                  address=None, params_files=None):
     """Run, write and score estimators on a dataset.
 
     Parameters
@@ -171,8 +149,8 @@ def run_benchmark(names, data_path, out_dir, scenes=None, workers=1, timeout=Non
         Continue a run in ``out_dir`` / discard it.
     with_icp : bool
         Also report every estimator refined by ICP.
-    tau_trans, tau_rot, min_visib : float
-        Operating point: mm, degrees, visible fraction.
+    op : OperatingPoint
+        Where scoring counts a pose correct.
     progress : callable or None
         ``progress(base, result)`` per scene, and ``progress(base, None, n_todo)`` when a base starts.
     executor : {"local", "ray"}
@@ -222,17 +200,17 @@ def run_benchmark(names, data_path, out_dir, scenes=None, workers=1, timeout=Non
             run_meta[base] = {"results": found, "fit_time": fit_time}
 
         vers = ds_mod.package_versions(_VERSIONS)
-        per_variant, figures = {}, {}
+        csvs, figures = {}, {}
         for v in variants:
             base, icp = est_mod.parse_name(v)
             found = run_meta[base]["results"]
             key, tkey = ("icp_hyps", "icp_time") if icp else ("hyps", "time")
-            csv = out_dir / _csv_name(v, data_path)
+            csv = csvs[v] = out_dir / _csv_name(v, data_path)
             rows = [{"scene_id": images[i][0], "im_id": images[i][1], "obj_id": ids[o], "score": s,
                      "T": np.array(T), "time": found[i][tkey]} for i in indices for o, T, s in found[i][key]]
             results.write_bop_csv(csv, rows)
             params_file = params_files.get(base)
-            params = {o: est_mod.make(v, **variant_params(v, o, params_file)).get_params() for o in objects}
+            params = {o: est_mod.make(v, **est_mod.estimator_params(v, o, params_file)).get_params() for o in objects}
             results.write_json(csv.with_suffix(".json"), {
                 "estimator": v, "params": params, "params_file": None if params_file is None else str(params_file),
                 "dataset": str(data_path), "dataset_sha256": sha,
@@ -243,7 +221,6 @@ def run_benchmark(names, data_path, out_dir, scenes=None, workers=1, timeout=Non
                                **({"error": found[i]["error"]} if "error" in found[i] else {}),
                                **({"misses": found[i]["misses"]} if found[i].get("misses") else {})}
                            for i in indices}})
-            per_variant[v] = {i: [(o, np.array(T), s) for o, T, s in found[i][key]] for i in indices}
             statuses = [found[i]["status"] for i in indices]
             figures[v] = {"seconds_per_scene": float(np.mean([found[i][tkey] for i in indices])),
                           "scenes": {s: statuses.count(s) for s in ("ok", "error", "timeout")}}
@@ -251,7 +228,7 @@ def run_benchmark(names, data_path, out_dir, scenes=None, workers=1, timeout=Non
                 figures[v]["misses"] = {o: sum(found[i].get("misses", {}).get(o, 0) for i in indices)
                                         for o in objects}
 
-        summary = score_variants(data_path, per_variant, tau_trans, tau_rot, min_visib, workers, executor)
+        summary = score_results(data_path, csvs, op, indices, workers, executor)
     for v in variants:
         summary["variants"][v].update(figures[v])
     summary.update(dataset=str(data_path), dataset_sha256=sha, scenes=indices, versions=vers)
@@ -259,23 +236,55 @@ def run_benchmark(names, data_path, out_dir, scenes=None, workers=1, timeout=Non
     return summary
 
 
+def score_results(data_path, csvs, op=OperatingPoint(), scenes=None, workers=1, executor="local"):
+    """Score BOP results CSVs against a dataset: how ``bench run`` and ``bench score`` both score.
+
+    Parameters
+    ----------
+    data_path : path
+        The dataset the rows' ``scene_id``/``im_id``/``obj_id`` refer to.
+    csvs : dict
+        ``{variant: path of its BOP CSV}``.
+    op : OperatingPoint
+    scenes : list of int or None
+        Scene indices scored (default all); a scene without rows has no estimates.
+    workers, executor
+        See :func:`score_variants`.
+
+    Returns
+    -------
+    dict
+        :func:`score_variants`' summary.
+    """
+    with ds_mod.open(data_path) as data:
+        # BOP CSV rows name images and objects by the dataset's ids, whoever wrote them.
+        ids, images = results.dataset_ids(data)
+    index = {image: i for i, image in enumerate(images)}
+    scenes = range(len(images)) if scenes is None else scenes
+    per_variant = {}
+    for v, path in csvs.items():
+        hyps = results.read_hypotheses(path, ids, index)
+        per_variant[v] = {i: hyps.get(i, []) for i in scenes}
+    return score_variants(data_path, per_variant, op, workers, executor)
+
+
 def _score_chunk(job, chunk):
     """Records of the scenes in ``chunk`` for every variant: ``{index: {variant: records}}`` (a worker task)."""
-    data_path, per_variant = job
+    data_path, per_variant, op = job
     with ds_mod.open(data_path) as data:
-        tables = object_tables(data.objects)
+        tables = object_tables(data.objects, op)
         return {i: {v: scene_records(data[i], hyps.get(i, []), tables) for v, hyps in per_variant.items()}
                 for i in chunk}
 
 
-def score_variants(data_path, per_variant, tau_trans=40.0, tau_rot=30.0, min_visib=0.1, workers=1,
-                   executor="local"):
+def score_variants(data_path, per_variant, op=OperatingPoint(), workers=1, executor="local"):
     """Score estimates of several variants against a dataset, loading each scene once.
 
     Parameters
     ----------
     per_variant : dict
         ``{variant: {scene index: [(object, T_camera_object (4, 4) m, score)]}}``.
+    op : OperatingPoint
     workers : int
         Parallel scoring tasks (chunks of scenes).
     executor : {"local", "ray"}
@@ -292,11 +301,11 @@ def score_variants(data_path, per_variant, tau_trans=40.0, tau_rot=30.0, min_vis
     n_chunks = 1 if workers == 1 else 4 * workers
     chunks = [list(c) for c in np.array_split(indices, max(1, min(len(indices), n_chunks))) if len(c)]
     by_scene = {}
-    for _, part in parallel.imap_unordered(_score_chunk, (data_path, per_variant), chunks, workers, executor):
+    for _, part in parallel.imap_unordered(_score_chunk, (data_path, per_variant, op), chunks, workers, executor):
         by_scene.update(part)
     records = {v: [r for i in indices for r in by_scene[i][v]] for v in per_variant}
-    return {"operating_point": {"tau_trans_mm": tau_trans, "tau_rot_deg": tau_rot, "min_visib": min_visib},
-            "variants": {v: {"objects": summarize(recs, tau_trans, tau_rot, min_visib)}
+    return {"operating_point": op.as_dict(),
+            "variants": {v: {"objects": summarize(recs, op)}
                          for v, recs in records.items()}}
 
 

@@ -6,6 +6,7 @@ from pathlib import Path
 
 from binsim.errors import UsageError, dispatch
 from binsim import parallel
+from .operating_point import OperatingPoint
 
 
 def _parser():
@@ -71,25 +72,22 @@ def _parser():
     return p
 
 
-def _operating_point(cfg):
-    return dict(tau_trans=cfg["tau_trans"], tau_rot=cfg["tau_rot"], min_visib=cfg["min_visib"])
-
-
 def _default_data(cfg, quiet):
     """The default benchmark's dataset, generated like the README quickstart when missing."""
     data = Path(cfg["data"])
     if data.exists():
         return data
-    from binsim.cli import main as binsim_main
+    from tqdm import tqdm
+
+    from binsim.generate import generate, prepare
 
     g = cfg["generate"]
     print(f"{data} is missing; generating it first (binsim generate --object {g['object']} "
           f"--scenes {g['scenes']} --seed {g['seed']})", file=sys.stderr)
     resume = data.with_name(data.name + ".parts").exists()
-    rc = binsim_main(["generate", "--object", g["object"], "--scenes", str(g["scenes"]), "--seed", str(g["seed"]),
-                      "--out", str(data)] + (["--resume"] if resume else []) + (["--quiet"] if quiet else []))
-    if rc != 0:
-        raise UsageError(f"could not generate {data}")
+    with tqdm(total=g["scenes"], unit="scene", disable=quiet, desc=f"generate {data.name}") as bar:
+        generate(prepare([g["object"]], seed=g["seed"]), data, g["scenes"], resume=resume,
+                 progress=lambda info, t: bar.update(), workers=parallel.available_cpus())
     return data
 
 
@@ -111,7 +109,7 @@ def cmd_run(args):
                                 resume=args.resume, overwrite=args.overwrite,
                                 with_icp=cfg["icp"] and not args.no_icp, progress=progress,
                                 executor=args.executor, address=args.address, params_files=args.params,
-                                **_operating_point(cfg))
+                                op=OperatingPoint.from_config(cfg))
     finally:
         for bar in bars.values():
             bar.close()
@@ -155,7 +153,7 @@ def cmd_tune(args):
         summary = run_tune(args.estimator, args.data, out, args.part, args.scenes, args.grid, args.objective,
                            workers, args.timeout or cfg["timeout"], resume=args.resume, overwrite=args.overwrite,
                            progress=progress, executor=args.executor, address=args.address,
-                           **_operating_point(cfg))
+                           op=OperatingPoint.from_config(cfg))
     finally:
         for bar in bars.values():
             bar.close()
@@ -167,21 +165,11 @@ def cmd_tune(args):
 
 
 def cmd_score(args):
-    from binsim import dataset as ds_mod
-
-    from . import results
-    from .bench import load_bench_config, score_variants, summary_table
+    from .bench import load_bench_config, score_results, summary_table
 
     cfg = load_bench_config(args.config)
-    with ds_mod.open(args.data) as data:
-        # BOP CSV rows name images and objects by the dataset's ids, whoever wrote them.
-        ids, images = results.dataset_ids(data)
-    index = {image: i for i, image in enumerate(images)}
-    per_variant = {}
-    for path in args.results:
-        hyps = results.read_hypotheses(path, ids, index)
-        per_variant[path.stem.split("_")[0]] = {i: hyps.get(i, []) for i in range(len(images))}
-    print(summary_table(score_variants(args.data, per_variant, **_operating_point(cfg))))
+    csvs = {path.stem.split("_")[0]: path for path in args.results}  # BOP: METHOD_DATASET-SPLIT.csv
+    print(summary_table(score_results(args.data, csvs, OperatingPoint.from_config(cfg))))
 
 
 def cmd_list(args):

@@ -1,10 +1,11 @@
 """Scoring pose hypotheses per scene, and top-1 recall, total recall, recall curves and BOP MSSD recall over scenes.
 
-Translation thresholds are in the unit of ``t``; the defaults (40, 0-100) assume
-millimetres, so pass ``t``, model points, ``diameter`` and symmetries in mm.
-A pose is correct when te < ``tau_trans`` and re < ``tau_rot`` [deg], with
+Translation thresholds are in the unit of ``t``; the operating point's (40 mm) and the
+curves' (0-100) assume millimetres, so pass ``t``, model points, ``diameter`` and symmetries
+in mm. A pose is correct when te < ``op.tau_trans`` and re < ``op.tau_rot`` [deg], with
 (re, te) the symmetry-aware pair of :func:`evaluate.metrics.re_te_sym`.
-Instances count when their ``visib_fract`` >= ``min_visib``.
+Instances count when their ``visib_fract`` >= ``op.min_visib``
+(:class:`evaluate.operating_point.OperatingPoint`).
 """
 
 import numpy as np
@@ -12,6 +13,7 @@ import numpy as np
 from evaluate import _checks
 from evaluate.matching import cost_matrix, match_greedy, match_hungarian
 from evaluate.metrics import mssd_batch, re_te_sym_batch
+from evaluate.operating_point import OperatingPoint
 
 # BOP 2019: MSSD correctness thresholds as fractions of the object diameter.
 BOP_MSSD_THRESHOLDS = tuple(np.arange(0.05, 0.51, 0.05))
@@ -130,13 +132,6 @@ def evaluate_scene(R_est, t_est, scores, R_gt, t_gt, visib_fract, pts, syms, dia
     }
 
 
-def _min_visib(min_visib):
-    v = float(_checks.array(min_visib, "min_visib"))
-    if not 0 <= v <= 1:
-        raise ValueError(f"min_visib must lie in [0, 1]; got {v}")
-    return v
-
-
 def _targets(records, kind, min_visib, matching):
     """(te, re) of the pose scored for each target, inf where there is none.
 
@@ -148,7 +143,6 @@ def _targets(records, kind, min_visib, matching):
         raise ValueError(f"kind must be 'top1' or 'total'; got {kind!r}")
     if matching not in ("hungarian", "greedy"):
         raise ValueError(f"matching must be 'hungarian' or 'greedy'; got {matching!r}")
-    min_visib = _min_visib(min_visib)
     te, re = [], []
     for rec in records:
         counted = rec["visib_fract"] >= min_visib
@@ -174,7 +168,7 @@ def _rate(correct):
     return correct.mean(axis=0) if len(correct) else np.full(correct.shape[1], np.nan)
 
 
-def top1_recall(records, tau_trans=40.0, tau_rot=30.0, min_visib=0.1):
+def top1_recall(records, op=OperatingPoint()):
     """Fraction of scenes whose best-scored hypothesis is correct for its cheapest instance.
 
     Scenes without a counted instance are left out; a scene without hypotheses, or
@@ -184,35 +178,27 @@ def top1_recall(records, tau_trans=40.0, tau_rot=30.0, min_visib=0.1):
     ----------
     records : list of dict
         :func:`evaluate_scene` outputs.
-    tau_trans : float
-        Translation threshold [unit of t; default mm].
-    tau_rot : float
-        Rotation threshold [deg].
-    min_visib : float
-        Minimum visible fraction of an instance that counts (0: all).
+    op : OperatingPoint
+        Thresholds (translation in the unit of t) and the instances that count.
 
     Returns
     -------
     float
         Recall in [0, 1]; NaN without any scene to score.
     """
-    te, re = _targets(records, "top1", min_visib, "hungarian")
-    return float(np.mean((te < tau_trans) & (re < tau_rot))) if len(te) else float("nan")
+    te, re = _targets(records, "top1", op.min_visib, "hungarian")
+    return float(np.mean((te < op.tau_trans) & (re < op.tau_rot))) if len(te) else float("nan")
 
 
-def total_recall(records, tau_trans=40.0, tau_rot=30.0, min_visib=0.1, matching="hungarian"):
+def total_recall(records, op=OperatingPoint(), matching="hungarian"):
     """Correctly assigned counted instances / counted instances, over all scenes.
 
     Parameters
     ----------
     records : list of dict
         :func:`evaluate_scene` outputs.
-    tau_trans : float
-        Translation threshold [unit of t; default mm].
-    tau_rot : float
-        Rotation threshold [deg].
-    min_visib : float
-        Minimum visible fraction of an instance that counts (0: all).
+    op : OperatingPoint
+        Thresholds (translation in the unit of t) and the instances that count.
     matching : {"hungarian", "greedy"}
         Assignment to score: Hungarian on the capped cost, or BOP greedy by score.
 
@@ -221,12 +207,11 @@ def total_recall(records, tau_trans=40.0, tau_rot=30.0, min_visib=0.1, matching=
     float
         Recall in [0, 1]; NaN without any counted instance.
     """
-    te, re = _targets(records, "total", min_visib, matching)
-    return float(np.mean((te < tau_trans) & (re < tau_rot))) if len(te) else float("nan")
+    te, re = _targets(records, "total", op.min_visib, matching)
+    return float(np.mean((te < op.tau_trans) & (re < op.tau_rot))) if len(te) else float("nan")
 
 
-def recall_curves(records, kind="total", min_visib=0.1, tau_trans=None, tau_rot=None,
-                  tau_rot_fixed=30.0, tau_trans_fixed=40.0, matching="hungarian"):
+def recall_curves(records, kind="total", op=OperatingPoint(), tau_trans=None, tau_rot=None, matching="hungarian"):
     """Recall as a function of each threshold, the other held fixed (thesis Figures 4.2 and 4.4).
 
     Parameters
@@ -235,16 +220,13 @@ def recall_curves(records, kind="total", min_visib=0.1, tau_trans=None, tau_rot=
         :func:`evaluate_scene` outputs (one object: see :func:`group_by_object`).
     kind : {"total", "top1"}
         Which recall.
-    min_visib : float
-        Minimum visible fraction of an instance that counts (0: all).
+    op : OperatingPoint
+        The instances that count; its rotation threshold is held in the translation
+        sweep, its translation threshold in the rotation sweep.
     tau_trans : (n,) float, optional
         Translation thresholds; default 0, 1, ..., 100 (mm).
     tau_rot : (m,) float, optional
         Rotation thresholds [deg]; default 0, 0.5, ..., 45.
-    tau_rot_fixed : float
-        Rotation threshold [deg] of the translation sweep.
-    tau_trans_fixed : float
-        Translation threshold of the rotation sweep.
     matching : {"hungarian", "greedy"}
         Assignment scored by ``kind="total"``.
 
@@ -258,16 +240,16 @@ def recall_curves(records, kind="total", min_visib=0.1, tau_trans=None, tau_rot=
     tau_rot = np.linspace(0.0, 45.0, 91) if tau_rot is None else _checks.array(tau_rot, "tau_rot")
     if tau_trans.ndim != 1 or tau_rot.ndim != 1:
         raise ValueError("tau_trans and tau_rot must be 1-D arrays of thresholds")
-    te, re = _targets(records, kind, min_visib, matching)
+    te, re = _targets(records, kind, op.min_visib, matching)
     return {
         "tau_trans": tau_trans,
-        "recall_vs_trans": _rate((te[:, None] < tau_trans) & (re < tau_rot_fixed)[:, None]),
+        "recall_vs_trans": _rate((te[:, None] < tau_trans) & (re < op.tau_rot)[:, None]),
         "tau_rot": tau_rot,
-        "recall_vs_rot": _rate((re[:, None] < tau_rot) & (te < tau_trans_fixed)[:, None]),
+        "recall_vs_rot": _rate((re[:, None] < tau_rot) & (te < op.tau_trans)[:, None]),
     }
 
 
-def error_histograms(records, kind="total", min_visib=0.1, te_max=100.0, re_max=45.0, matching="hungarian"):
+def error_histograms(records, kind="total", op=OperatingPoint(), te_max=100.0, re_max=45.0, matching="hungarian"):
     """Errors of the scored poses for histograms (thesis Figures 4.1 and 4.3).
 
     Parameters
@@ -276,8 +258,8 @@ def error_histograms(records, kind="total", min_visib=0.1, te_max=100.0, re_max=
         :func:`evaluate_scene` outputs.
     kind : {"total", "top1"}
         Which poses: the assigned pair of every counted instance, or each scene's top-1 pair.
-    min_visib : float
-        Minimum visible fraction of an instance that counts (0: all).
+    op : OperatingPoint
+        The instances that count.
     te_max : float
         Translation errors kept are < ``te_max`` (default 100 mm).
     re_max : float
@@ -290,11 +272,11 @@ def error_histograms(records, kind="total", min_visib=0.1, te_max=100.0, re_max=
     dict
         ``te`` and ``re``: 1-D arrays of the errors below their limits.
     """
-    te, re = _targets(records, kind, min_visib, matching)
+    te, re = _targets(records, kind, op.min_visib, matching)
     return {"te": te[te < te_max], "re": re[re < re_max]}
 
 
-def bop_mssd_recall(records, thresholds=BOP_MSSD_THRESHOLDS, min_visib=0.1):
+def bop_mssd_recall(records, thresholds=BOP_MSSD_THRESHOLDS, op=OperatingPoint()):
     """BOP-style average recall of MSSD (AR_MSSD), comparable with published BOP tables.
 
     As bop_toolkit: per scene the ``n`` best-scored hypotheses are kept, with ``n``
@@ -309,8 +291,8 @@ def bop_mssd_recall(records, thresholds=BOP_MSSD_THRESHOLDS, min_visib=0.1):
     thresholds : (n,) float
         Fractions of the diameter; default 0.05, 0.10, ..., 0.50. Each must be at most
         ``mssd_max / diameter`` of every record.
-    min_visib : float
-        Minimum visible fraction of a valid instance (BOP: 0.1).
+    op : OperatingPoint
+        Its ``min_visib`` is the minimum visible fraction of a valid instance (BOP: 0.1).
 
     Returns
     -------
@@ -320,7 +302,7 @@ def bop_mssd_recall(records, thresholds=BOP_MSSD_THRESHOLDS, min_visib=0.1):
     thresholds = _checks.finite(_checks.array(thresholds, "thresholds"), "thresholds")
     if thresholds.ndim != 1 or len(thresholds) == 0 or np.any(thresholds <= 0):
         raise ValueError("thresholds must be a non-empty 1-D array of positive fractions of the diameter")
-    min_visib = _min_visib(min_visib)
+    min_visib = op.min_visib
     hits, targets = np.zeros(len(thresholds)), 0
     for rec in records:
         limit = thresholds * rec["diameter"]

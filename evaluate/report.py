@@ -1,24 +1,24 @@
-"""Benchmark reports: figures, tables and a Markdown plus self-contained HTML document from bench run folders."""
+"""Benchmark reports: figures, tables and a Markdown plus self-contained HTML document from bench run folders.
+
+The run folders are read by :mod:`evaluate.runs`, the overlays' masks made by
+:mod:`evaluate.overlay`; this module lays them out.
+"""
 
 import base64
 import html
-import json
 import re
-from dataclasses import dataclass, field
 from pathlib import Path
-
-import numpy as np
 
 from binsim import dataset as ds_mod
 from binsim.errors import UsageError
 
-from . import estimators as est_mod
 from . import plots, results
-from .bench import dataset_sha256, summary_table
-from .score import object_tables, scene_records
+from .bench import summary_table
+from .operating_point import OperatingPoint
+from .overlay import overlay_masks
+from .runs import Run, check_scenes, dataset_path, default_scenes, load_run
 
 FORMATS = ("png", "pdf", "svg")
-OVERLAY_SCENES = 3
 DPI = 150
 # Overlays are photo-like (a depth image underneath) and PNG compresses them poorly.
 OVERLAY_DPI = 100
@@ -39,200 +39,6 @@ _INTROS = {
 }
 
 
-@dataclass
-class Run:
-    """A bench run folder, read.
-
-    Attributes
-    ----------
-    path : Path
-    label : str
-        Name in figures and the report (the folder name, made unique among the runs).
-    summary : dict
-        ``summary.json``.
-    sidecars : dict
-        ``{variant: sidecar dict}`` of the BOP CSVs.
-    csvs : dict
-        ``{variant: Path}`` of the BOP CSVs.
-    """
-
-    path: Path
-    label: str
-    summary: dict
-    sidecars: dict
-    csvs: dict
-    _hyps: dict = field(default_factory=dict, init=False, repr=False)
-
-    def hypotheses(self, variant, scene):
-        """``[(object, T_camera_object (4, 4) m, score)]`` of one variant in one scene, from its CSV."""
-        if variant not in self._hyps:
-            meta = self.sidecars[variant]
-            # Runs before image ids were recorded are binsim datasets: scene index = scene_id.
-            index = {tuple(ids): int(i) for i, ids in meta["image_ids"].items()} if "image_ids" in meta else None
-            self._hyps[variant] = results.read_hypotheses(self.csvs[variant], meta["obj_ids"], index)
-        return self._hyps[variant].get(scene, [])
-
-
-def load_run(run_dir, label=None):
-    """Read a run folder made by ``bench run``.
-
-    Parameters
-    ----------
-    run_dir : path
-    label : str, optional
-        Default: the folder name.
-
-    Returns
-    -------
-    Run
-
-    Raises
-    ------
-    UsageError
-        Not a run folder, a variant without its CSV and sidecar, or a summary from
-        before the error arrays (with the command that re-scores it).
-    """
-    path = Path(run_dir)
-    summary_path = path / "summary.json"
-    if not summary_path.is_file():
-        raise UsageError(f"{path} is not a bench run folder (no summary.json)")
-    summary = _read_json(summary_path)
-    missing = [k for k in ("operating_point", "variants", "dataset", "scenes") if k not in summary]
-    if missing:
-        raise UsageError(f"{summary_path}: not a bench summary (no {missing[0]!r})")
-    sidecars, csvs = {}, {}
-    for p in sorted(path.glob("*.json")):
-        if p.name == "summary.json" or p.name.endswith(".job.json") or not p.with_suffix(".csv").exists():
-            continue
-        meta = _read_json(p)
-        if isinstance(meta, dict) and "estimator" in meta:
-            sidecars[meta["estimator"]], csvs[meta["estimator"]] = meta, p.with_suffix(".csv")
-    variants = summary["variants"]
-    for v, result in variants.items():
-        if v not in sidecars:
-            raise UsageError(f"{path}: no BOP CSV with a JSON sidecar for variant {v!r}")
-        if any("errors" not in o for o in result["objects"].values()):
-            bases = " ".join(dict.fromkeys(est_mod.parse_name(name)[0] for name in variants))
-            icp = "" if any(est_mod.parse_name(name)[1] for name in variants) else " --no-icp"
-            raise UsageError(f"{summary_path} predates the error arrays; re-score it (no re-estimation): "
-                             f"bench run {bases} --data {summary['dataset']} --out {path} --resume{icp}")
-    return Run(path, label or path.resolve().name, summary, sidecars, csvs)
-
-
-def _read_json(path):
-    try:
-        return json.loads(Path(path).read_text())
-    except json.JSONDecodeError as e:
-        raise UsageError(f"{path}: not valid JSON ({e.msg}, line {e.lineno})") from None
-
-
-def _dataset_path(run):
-    """The run's dataset: as recorded, else relative to a folder above the run; checked by SHA-256."""
-    recorded = Path(run.summary["dataset"])
-    candidates = [recorded] + ([] if recorded.is_absolute() else
-                               [p / recorded for p in run.path.resolve().parents])
-    path = next((p for p in candidates if p.exists()), None)
-    if path is None:
-        raise UsageError(f"{run.path}: its dataset {recorded} is not found (run bench report where bench run ran)")
-    sha = run.summary.get("dataset_sha256")
-    if sha and dataset_sha256(path) != sha:
-        raise UsageError(f"{path} is not the dataset {run.path} was scored on (its SHA-256 differs)")
-    return path
-
-
-def render_labels(K, shape, meshes, poses):
-    """Which model each pixel sees first: the models ray-cast through ``K`` (Open3D).
-
-    Parameters
-    ----------
-    K : (3, 3) float
-        Intrinsics.
-    shape : (H, W)
-        Image size.
-    meshes : list of ((V, 3) float, (F, 3) int)
-        Vertices [m] in the model frame, and triangles, per model.
-    poses : (n, 4, 4) float
-        ``T_camera_object`` [m] per model.
-
-    Returns
-    -------
-    (H, W) int
-        Index of the first model hit, -1 for none.
-    """
-    import open3d as o3d
-
-    from binsim.camera import Camera, pixel_rays
-
-    if not len(meshes):
-        return np.full(shape, -1)
-    scene = o3d.t.geometry.RaycastingScene()
-    for (vertices, faces), T in zip(meshes, poses):
-        v = np.asarray(vertices) @ np.asarray(T)[:3, :3].T + np.asarray(T)[:3, 3]
-        scene.add_triangles(o3d.core.Tensor(v.astype(np.float32)), o3d.core.Tensor(np.asarray(faces, np.uint32)))
-    camera = Camera(np.asarray(K, dtype=np.float64), int(shape[1]), int(shape[0]), np.eye(4))
-    hit = scene.cast_rays(o3d.core.Tensor(pixel_rays(camera)))
-    return np.where(np.isfinite(hit["t_hit"].numpy()), hit["geometry_ids"].numpy().astype(np.int64), -1)
-
-
-def overlay_masks(scene, hypotheses, objects, tau_trans=40.0, tau_rot=30.0, min_visib=0.1):
-    """Image masks of the correct and wrong estimates and of the missed instances of one scene.
-
-    Correct: a hypothesis Hungarian-assigned (:func:`evaluate.score.scene_records`)
-    to an instance with te < ``tau_trans`` and re < ``tau_rot``. Duplicates: other
-    hypotheses among each part's N best-scored ones (N its instances in the
-    scene, what a picker would take) that are within the thresholds of an
-    instance already found; counted, not drawn (they lie on a green model).
-    Wrong: the rest of those N. Missed: counted instances (visib_fract >=
-    ``min_visib``) without a correct pose, from the ground-truth ``instance`` image.
-
-    Parameters
-    ----------
-    scene : binsim.dataset.Scene
-    hypotheses : list of (str, (4, 4) float, float)
-        ``(object, T_camera_object [m], score)``.
-    objects : dict
-        ``{name: StoredObject}`` of the dataset.
-    tau_trans, tau_rot, min_visib : float
-        Operating point: mm, degrees, visible fraction.
-
-    Returns
-    -------
-    dict
-        ``correct``, ``wrong``, ``missed``: lists of (H, W) bool, one per model or
-        instance; ``duplicates``: int.
-    """
-    gt_object = np.array(scene.gt_object)
-    picked = {True: [], False: []}  # hypothesis indices, by correctness
-    missed, duplicates = [], 0
-    for rec in scene_records(scene, hypotheses, object_tables(objects)):
-        name = rec["object"]
-        est = [i for i, hyp in enumerate(hypotheses) if hyp[0] == name]  # scene_records' order
-        gt = np.flatnonzero(gt_object == name)
-        ok = (rec["inst_hyp"] >= 0) & (rec["inst_te"] < tau_trans) & (rec["inst_re"] < tau_rot)
-        correct = set(rec["inst_hyp"][ok].tolist())
-        picked[True] += [est[h] for h in sorted(correct)]
-        found = set(np.flatnonzero(ok).tolist())
-        for h in np.argsort(-rec["scores"], kind="stable")[:len(gt)]:
-            if h in correct:
-                continue
-            if (rec["hyp_cheapest"][h] in found and rec["hyp_te"][h] < tau_trans
-                    and rec["hyp_re"][h] < tau_rot):
-                duplicates += 1
-            else:
-                picked[False].append(est[h])
-        missed += [scene.instance == gt[k] for k in np.flatnonzero(~ok & (rec["visib_fract"] >= min_visib))]
-    masks = {}
-    # Correct and wrong models are cast apart: a wrong duplicate of a correct pose would
-    # otherwise z-fight with it and hide it.
-    for key, correct in (("correct", True), ("wrong", False)):
-        idx = picked[correct]
-        labels = render_labels(scene.K, scene.depth.shape,
-                               [(objects[hypotheses[i][0]].mesh_vertices, objects[hypotheses[i][0]].mesh_faces)
-                                for i in idx], [hypotheses[i][1] for i in idx])
-        masks[key] = [labels == j for j in range(len(idx))]
-    return {**masks, "missed": missed, "duplicates": duplicates}
-
-
 def scene_overlay_figure(run, scene, data=None):
     """One panel per variant of a run: its estimates in one scene drawn over the depth image.
 
@@ -250,35 +56,21 @@ def scene_overlay_figure(run, scene, data=None):
         Axes in variant order (:func:`evaluate.plots.overlay_figure` panels).
     """
     run = run if isinstance(run, Run) else load_run(run)
-    _check_scenes(run, [scene])
+    check_scenes(run, [scene])
     if data is None:
-        with ds_mod.open(_dataset_path(run)) as data:
+        with ds_mod.open(dataset_path(run)) as data:
             return scene_overlay_figure(run, scene, data)
-    op = run.summary["operating_point"]
+    op = OperatingPoint.from_dict(run.summary["operating_point"])
     s = data[scene]
     variants = list(run.summary["variants"])
     h, w = s.depth.shape
     fig, axes = plots.panel_grid(len(variants), 6.5, 6.5 * h / w + 0.4)
     for ax, v in zip(axes, variants):
-        masks = overlay_masks(s, run.hypotheses(v, scene), data.objects, op["tau_trans_mm"], op["tau_rot_deg"],
-                              op["min_visib"])
+        masks = overlay_masks(s, run.hypotheses(v, scene), data.objects, op)
         status = run.sidecars[v]["scenes"].get(str(scene), {}).get("status", "ok")
         plots.overlay_figure(s.depth, **masks, ax=ax,
                              title=f"{v}, scene {scene}" + ("" if status == "ok" else f" ({status})"))
     return fig
-
-
-def _check_scenes(run, scenes):
-    have = run.summary["scenes"]
-    for i in scenes:
-        if i not in have:
-            span = f"{len(have)} scenes, {have[0]}..{have[-1]}" if have else "no scenes"
-            raise UsageError(f"scene {i} is not in the run {run.path} ({span})")
-
-
-def _default_scenes(run):
-    have = run.summary["scenes"]
-    return sorted({have[round(x)] for x in np.linspace(0, len(have) - 1, min(OVERLAY_SCENES, len(have)))})
 
 
 def _scene_list(value):
@@ -432,10 +224,10 @@ def make_report(run_dirs, out_dir=None, scenes=None, formats=("png",)):
     runs = [load_run(d, n if names.count(n) == 1 else f"{n}-{i + 1}")
             for i, (d, n) in enumerate(zip(run_dirs, names))]
     wanted = None if scenes is None else _scene_list(scenes)
-    chosen = {r.label: _default_scenes(r) if wanted is None else wanted for r in runs}
+    chosen = {r.label: default_scenes(r) if wanted is None else wanted for r in runs}
     for r in runs:
-        _check_scenes(r, chosen[r.label])
-    datasets = {r.label: _dataset_path(r) for r in runs}
+        check_scenes(r, chosen[r.label])
+    datasets = {r.label: dataset_path(r) for r in runs}
 
     out = Path(out_dir) if out_dir is not None else runs[0].path / "report"
     (out / "figures").mkdir(parents=True, exist_ok=True)

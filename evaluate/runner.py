@@ -1,23 +1,13 @@
-"""Run estimators over a dataset's scenes in isolated worker processes, resumably.
+"""Run estimators over a dataset's scenes in isolated worker processes, resumably: the worker pool.
 
 Each base estimator runs in its own worker processes (``multiprocessing``
-spawn, or Ray actors), which fit once per object and then estimate scene after scene. A
-worker that raises records ``error`` for that scene; one that crashes or
-exceeds the timeout is killed, the scene records ``error``/``timeout``, and a
-fresh worker carries on, so one bad scene costs one scene. Every finished scene
-is appended as a JSON line to ``<out>/<estimator>.progress.jsonl`` at once; a
-rerun with ``resume`` skips those scenes.
-
-ICP variants (``fgr+icp``) reuse the base estimator's poses: each is refined on
-the same scene points in the same call, so both are reported from one run. An
-estimator that refines inside its own pipeline (``ppf+icp``, see
-``EstimatorSpec.icp_param``) runs its variant as a second fitted estimator on
-the same scene in the same call.
-Single-pose estimators (FGR, RANSAC) follow the thesis' pick-and-remove
-protocol (§3.3.2): estimate, assign the pose to the cheapest remaining
-ground-truth instance, remove that instance's points, repeat until no instance
-is left; a call without a pose is a miss, counted, and the most visible
-remaining instance is removed instead.
+spawn, or Ray actors), which fit once per object and then estimate scene after
+scene through :mod:`evaluate.protocols` (which decides what one scene asks of
+the estimator). A worker that raises records ``error`` for that scene; one that
+crashes or exceeds the timeout is killed, the scene records ``error``/``timeout``,
+and a fresh worker carries on, so one bad scene costs one scene. Every finished
+scene is appended as a JSON line to ``<out>/<estimator>.progress.jsonl`` at
+once; a rerun with ``resume`` skips those scenes.
 """
 
 import json
@@ -25,140 +15,13 @@ import multiprocessing
 import os
 import time
 import traceback
-from dataclasses import replace
 from multiprocessing.connection import wait
 from pathlib import Path
-
-import numpy as np
 
 from binsim import dataset as ds_mod
 from binsim.errors import UsageError
 
-from . import estimators as est_mod
-from .matching import cost_matrix
-
-BIN_MARGIN = 0.005  # m: points this close to the bin floor or walls are the bin, not parts
-
-
-def crop_scene(scene, config):
-    """The scene restricted to points inside the bin interior (floor and walls removed).
-
-    A dataset without a bin in its config (a BOP dataset not made by binsim) keeps all points.
-    """
-    from .estimators.preprocess import crop_to_bin
-
-    if "bin" not in config:
-        return scene
-    keep = crop_to_bin(scene.points, scene.T_world_camera, config["bin"]["inner"], BIN_MARGIN)
-    return replace(scene, points=scene.points[keep], pixel=scene.pixel[keep])
-
-
-def _pick_and_remove(estimator, scene, name, model, icp):
-    """The thesis' pick-and-remove protocol for one object of one scene (§3.3.2), until no instance is left.
-
-    Each call's pose is assigned to the cheapest remaining instance (Algorithm 6 cost) and that
-    instance's points are removed. A call that returns nothing is a miss: the most visible
-    remaining instance is removed (as an operator would clear it) and the protocol goes on.
-
-    Returns
-    -------
-    poses, refined : list of ((4, 4) float, float)
-        Picks and their ICP refinements (empty without ``icp``), score ``1 / (1 + step)``.
-    misses : int
-        Calls that returned no pose.
-    t_est, t_icp : float
-        Seconds of estimation and of ICP.
-    """
-    from .estimators.icp import refine
-
-    labels = scene.instance.ravel()[scene.pixel]
-    remaining = [k for k, g in enumerate(scene.gt_object) if g == name]
-    T_gt = scene.gt_T_camera_object
-    pts = model.model_points.astype(np.float64)
-    poses, refined, misses, t_est, t_icp = [], [], 0, 0.0, 0.0
-    keep = np.ones(len(scene.points), dtype=bool)
-    for step in range(len(remaining)):
-        view = replace(scene, points=scene.points[keep], pixel=scene.pixel[keep])
-        t0 = time.perf_counter()
-        hyps = estimator.estimate(view)
-        t_est += time.perf_counter() - t0
-        if not hyps:
-            misses += 1
-            k = remaining.pop(int(np.argmax(scene.visib_fract[remaining])))
-            keep &= labels != k
-            continue
-        h = hyps[0]
-        score = 1.0 / (1 + step)  # the sequence order is the ranking: the first call saw the whole scene
-        poses.append((h.T_camera_object, score))
-        if icp is not None:
-            t0 = time.perf_counter()
-            r = refine([h], view.points, model, **icp)[0]
-            t_icp += time.perf_counter() - t0
-            refined.append((r.T_camera_object, score))
-        T = h.T_camera_object
-        cost = cost_matrix(T[None, :3, :3], T[None, :3, 3], T_gt[remaining, :3, :3], T_gt[remaining, :3, 3], pts)
-        k = remaining.pop(int(np.argmin(cost[0])))
-        keep &= labels != k
-    return poses, refined, misses, t_est, t_icp
-
-
-def estimate_scene(job, fitted, scene):
-    """Run one base estimator (and its ICP refinement) on one scene.
-
-    Returns
-    -------
-    dict
-        ``status``, ``time``, ``icp_time`` [s], ``hyps`` and ``icp_hyps``: lists
-        of ``[object, T (4x4 nested lists, m), score]``; ``misses``: {object: calls that
-        returned no pose} of a single-pose estimator ({} for a multi-pose one).
-    """
-    from .estimators.icp import refine
-
-    out = {"index": scene.index, "status": "ok", "time": 0.0, "icp_time": 0.0, "hyps": [], "icp_hyps": [],
-           "misses": {}}
-    for name, (estimator, model, variant) in fitted.items():
-        icp = job["icp"].get(name) if job["with_icp"] and "icp" in job else None
-        t_base = out["time"]
-        if estimator.multi_pose:
-            t0 = time.perf_counter()
-            hyps = estimator.estimate(scene)
-            out["time"] += time.perf_counter() - t0
-            poses = [(h.T_camera_object, h.score) for h in hyps]
-            refined = []
-            if icp is not None:
-                t0 = time.perf_counter()
-                refined = [(h.T_camera_object, h.score) for h in refine(hyps, scene.points, model, **icp)]
-                out["icp_time"] += time.perf_counter() - t0
-        else:
-            poses, refined, misses, t_est, t_icp = _pick_and_remove(estimator, scene, name, model, icp)
-            out["misses"][name] = misses
-            out["time"] += t_est
-            out["icp_time"] += t_icp
-        if variant is not None:
-            t0 = time.perf_counter()
-            refined = [(h.T_camera_object, h.score) for h in variant.estimate(scene)]
-            out["icp_time"] += time.perf_counter() - t0
-        elif icp is not None:
-            out["icp_time"] += out["time"] - t_base  # the refined variant costs its base's estimate too
-        out["hyps"] += [[name, np.asarray(T).tolist(), float(s)] for T, s in poses]
-        out["icp_hyps"] += [[name, np.asarray(T).tolist(), float(s)] for T, s in refined]
-    return out
-
-
-def _fit(job, objects):
-    """The job's estimators fitted to the objects it has parameters for, and the seconds each took."""
-    fitted, times = {}, {}
-    own_icp = job["with_icp"] and "icp_params" in job
-    for name in job["params"]:
-        obj = objects[name]
-        t0 = time.perf_counter()
-        estimator = est_mod.make(job["estimator"], **job["params"][name]).fit(obj)
-        times[name] = time.perf_counter() - t0
-        variant = None
-        if own_icp:
-            variant = est_mod.make(job["estimator"] + est_mod.ICP_SUFFIX, **job["icp_params"][name]).fit(obj)
-        fitted[name] = (estimator, obj, variant)
-    return fitted, times
+from .protocols import estimate_scene, fit_job
 
 
 def _failure(task, status, message, **extra):
@@ -197,7 +60,7 @@ class _Server:
 
     def _load(self, point):
         if self.fitted is None or point != self.point:
-            self.fitted, self.fit_time = _fit(self.jobs[point], self.data.objects)
+            self.fitted, self.fit_time = fit_job(self.jobs[point], self.data.objects)
             self.point = point
 
     def ready(self):
@@ -205,13 +68,13 @@ class _Server:
 
     def estimate(self, task):
         point, index = task
-        scene = crop_scene(self.data[index], self.data.config)
+        scene = self.data[index]
         try:
             self._load(point)
             if self.cold:
-                estimate_scene(self.jobs[point], self.fitted, scene)
+                estimate_scene(self.jobs[point], self.fitted, scene, self.data.config)
                 self.cold = False
-            return {**estimate_scene(self.jobs[point], self.fitted, scene), **_key_fields(task)}
+            return {**estimate_scene(self.jobs[point], self.fitted, scene, self.data.config), **_key_fields(task)}
         except Exception as e:
             return _failure(task, "error", f"{type(e).__name__}: {e}", traceback=traceback.format_exc(limit=5))
 

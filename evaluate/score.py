@@ -7,6 +7,7 @@ from binsim.units import MM
 
 from .recall import (bop_mssd_recall, error_histograms, evaluate_scene, group_by_object, recall_curves,
                      top1_recall, total_recall)
+from .operating_point import OperatingPoint
 from .symmetry import symmetry_transforms
 
 # Model points used for scoring: the cost matrix's nearest-neighbour queries grow with them,
@@ -14,16 +15,18 @@ from .symmetry import symmetry_transforms
 SCORE_POINTS = 1000
 
 
-def object_tables(objects):
+def object_tables(objects, op=OperatingPoint()):
     """Per object: about SCORE_POINTS model points [mm], symmetry transforms [mm], diameter [mm].
 
     Parameters
     ----------
     objects : dict
         ``{name: StoredObject}`` of a dataset (metres).
+    op : OperatingPoint
+        Its ``max_sym_disc_step`` samples continuous symmetries.
     """
     return {name: {"pts": o.model_points[::max(1, len(o.model_points) // SCORE_POINTS)].astype(np.float64) * MM,
-                   "syms": symmetry_transforms(scale_symmetries(o.symmetries, MM)),
+                   "syms": symmetry_transforms(scale_symmetries(o.symmetries, MM), op.max_sym_disc_step),
                    "diameter": o.diameter * MM}
             for name, o in objects.items()}
 
@@ -60,18 +63,14 @@ def scene_records(scene, hypotheses, tables):
     return out
 
 
-def summarize(records, tau_trans=40.0, tau_rot=30.0, min_visib=0.1):
+def summarize(records, op=OperatingPoint()):
     """Recall figures per object at the operating point, plus curves.
 
     Parameters
     ----------
     records : list of dict
-        Records of all scenes (any objects).
-    tau_trans : float
-        mm.
-    tau_rot : float
-        degrees.
-    min_visib : float
+        Records of all scenes (any objects), translations in mm.
+    op : OperatingPoint
 
     Returns
     -------
@@ -80,30 +79,27 @@ def summarize(records, tau_trans=40.0, tau_rot=30.0, min_visib=0.1):
         "instances", "instances_all", "median_te", "median_re", "curves": {...},
         "errors": {"total": {"te", "re"}, "top1": {...}}}}``: ``total`` (Hungarian, the thesis)
         and ``total_greedy`` (BOP's score-ranked greedy) over the ``instances`` with
-        visib_fract >= ``min_visib``, the ``_all`` ones over every instance (the thesis'
+        visib_fract >= ``op.min_visib``, the ``_all`` ones over every instance (the thesis'
         denominator, its table 3.1 totals); ``errors`` are the histogram arrays (te < 100 mm,
         re < 45°).
     """
-    out = {}
+    out, every = {}, op.all_instances()
     for name, recs in group_by_object(records).items():
-        counted = np.concatenate([r["visib_fract"] >= min_visib for r in recs])
-        te = np.concatenate([r["inst_te"][r["visib_fract"] >= min_visib] for r in recs])
-        re = np.concatenate([r["inst_re"][r["visib_fract"] >= min_visib] for r in recs])
+        counted = np.concatenate([r["visib_fract"] >= op.min_visib for r in recs])
+        te = np.concatenate([r["inst_te"][r["visib_fract"] >= op.min_visib] for r in recs])
+        re = np.concatenate([r["inst_re"][r["visib_fract"] >= op.min_visib] for r in recs])
         out[name] = {
-            "top1": top1_recall(recs, tau_trans, tau_rot, min_visib),
-            "total": total_recall(recs, tau_trans, tau_rot, min_visib),
-            "total_greedy": total_recall(recs, tau_trans, tau_rot, min_visib, matching="greedy"),
-            "total_all": total_recall(recs, tau_trans, tau_rot, 0.0),
-            "total_greedy_all": total_recall(recs, tau_trans, tau_rot, 0.0, matching="greedy"),
-            "ar_mssd": bop_mssd_recall(recs, min_visib=min_visib),
+            "top1": top1_recall(recs, op),
+            "total": total_recall(recs, op),
+            "total_greedy": total_recall(recs, op, matching="greedy"),
+            "total_all": total_recall(recs, every),
+            "total_greedy_all": total_recall(recs, every, matching="greedy"),
+            "ar_mssd": bop_mssd_recall(recs, op=op),
             "instances": int(counted.sum()),
             "instances_all": len(counted),
             "median_te": float(np.nanmedian(te)) if np.isfinite(te).any() else float("nan"),
             "median_re": float(np.nanmedian(re)) if np.isfinite(re).any() else float("nan"),
-            "curves": {"total": recall_curves(recs, "total", min_visib, tau_rot_fixed=tau_rot,
-                                              tau_trans_fixed=tau_trans),
-                       "top1": recall_curves(recs, "top1", min_visib, tau_rot_fixed=tau_rot,
-                                             tau_trans_fixed=tau_trans)},
-            "errors": {kind: error_histograms(recs, kind, min_visib) for kind in ("total", "top1")},
+            "curves": {kind: recall_curves(recs, kind, op) for kind in ("total", "top1")},
+            "errors": {kind: error_histograms(recs, kind, op) for kind in ("total", "top1")},
         }
     return out

@@ -19,6 +19,7 @@ from binsim.paths import CONFIG_DIR
 from . import estimators as est_mod
 from . import results, runner
 from .bench import dataset_sha256, parse_scenes, score_variants
+from .operating_point import OperatingPoint
 
 GRID_DIR = CONFIG_DIR / "tune"
 TUNE_SCENES = 15  # the thesis tuned on 15 of each data set's 50 scenes (chapter 4)
@@ -146,9 +147,17 @@ def best_point(rows, objective):
     return min(enumerate(rows), key=rank)[1]
 
 
+def _stored_meta(path):
+    """``tune.json`` as written; its operating point normalised (tunings before ``max_sym_disc_step`` used 0.01)."""
+    meta = json.loads(Path(path).read_text())
+    if "operating_point" in meta:
+        meta["operating_point"] = OperatingPoint.from_dict(meta["operating_point"]).as_dict()
+    return meta
+
+
 def run_tune(estimator, data_path, out_dir, part=None, scenes=None, grid_path=None, objective=None, workers=1,
-             timeout=None, resume=False, overwrite=False, tau_trans=40.0, tau_rot=30.0, min_visib=0.1,
-             progress=None, executor="local", address=None):
+             timeout=None, resume=False, overwrite=False, op=OperatingPoint(), progress=None, executor="local",
+             address=None):
     """Tune an estimator's parameters for one part by grid search, stage after stage.
 
     Every grid point x scene is a task of :func:`evaluate.runner.run_tasks` (worker processes or
@@ -176,8 +185,8 @@ def run_tune(estimator, data_path, out_dir, part=None, scenes=None, grid_path=No
         As :func:`evaluate.bench.run_benchmark`.
     resume, overwrite : bool
         Continue the tuning in ``out_dir`` / discard it.
-    tau_trans, tau_rot, min_visib : float
-        Operating point: mm, degrees, visible fraction.
+    op : OperatingPoint
+        Where scoring counts a pose correct.
     progress : callable or None
         ``progress(stage name, None, n_todo)`` when a stage starts, ``progress(stage name, result)`` per task.
 
@@ -218,10 +227,10 @@ def run_tune(estimator, data_path, out_dir, part=None, scenes=None, grid_path=No
     sha = dataset_sha256(data_path)
     meta = {"estimator": base, "part": part, "scenes": indices, "grid": grid, "objective": objective,
             "dataset_sha256": sha,
-            "operating_point": {"tau_trans_mm": tau_trans, "tau_rot_deg": tau_rot, "min_visib": min_visib}}
+            "operating_point": op.as_dict()}
     if progress_path.exists() and not (resume or overwrite):
         raise UsageError(f"{out_dir} holds an earlier tuning; pass --resume to finish it or --overwrite")
-    if progress_path.exists() and resume and json.loads(meta_path.read_text()) != json.loads(json.dumps(meta)):
+    if progress_path.exists() and resume and _stored_meta(meta_path) != json.loads(json.dumps(meta)):
         raise UsageError(f"--resume: {out_dir} was tuned with another grid, part, scenes, objective or dataset; "
                          "use --overwrite to start again")
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -252,7 +261,7 @@ def run_tune(estimator, data_path, out_dir, part=None, scenes=None, grid_path=No
                                         executor=executor)
             per_point = {pid: {i: [(o, np.array(T), s) for o, T, s in found[pid, i]["hyps"]] for i in indices}
                          for pid in jobs}
-            scored = score_variants(data_path, per_point, tau_trans, tau_rot, min_visib, workers, executor)
+            scored = score_variants(data_path, per_point, op, workers, executor)
             for row in rows:
                 fig = scored["variants"][row["point"]]["objects"].get(part, {})
                 statuses = [found[row["point"], i]["status"] for i in indices]

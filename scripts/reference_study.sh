@@ -1,8 +1,11 @@
 #!/usr/bin/env bash
-# The thesis study reproduced: four parts, 50 scenes each at the thesis' maximum counts,
-# binsim's PPF, OpenCV's PPF (the baseline) and FGR, each with and without ICP, then one report. Resumable: rerun after an interruption
-# and it carries on (finished datasets are kept, finished scenes are not estimated again).
-# Takes about an hour on 2 cores (most of it FGR's pick-and-remove and OpenCV's PPF). Usage: ./dev.sh study
+# The thesis study reproduced (Lef 2019, chapter 4): four parts, 50 scenes each at the thesis' maximum
+# counts; binsim's PPF and FGR tuned by grid search on scenes 0-14 (bench tune, the default grids of
+# configs/tune/), then binsim's PPF, OpenCV's PPF (the baseline, untuned) and FGR, each with and without
+# ICP, evaluated on all 50 scenes with the tuned parameters; then one report.
+# Resumable: rerun after an interruption and it carries on (finished datasets, grid points and scenes
+# are kept). Durations on 2 cores, measured: results/README.md ("How long it takes").
+# Usage: ./dev.sh study
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PARTS="conrod brake_disc pipe crankshaft"
@@ -12,7 +15,11 @@ for part in $PARTS; do
         resume=""; [ -d "$data.parts" ] && resume="--resume"
         binsim generate --object "$part" --scenes 50 --seed 0 --out "$data" $resume
     fi
-    bench run ppf ppf-opencv fgr --data "$data" --out "results/$part" --workers 2 --resume
+    for est in ppf fgr; do
+        bench tune "$est" --data "$data" --scenes 0:15 --workers 2 --out "results/$part/tune-$est" --resume
+    done
+    bench run ppf ppf-opencv fgr --data "$data" --out "results/$part" --workers 2 --resume \
+        --params "ppf=results/$part/tune-ppf/best.yaml" --params "fgr=results/$part/tune-fgr/best.yaml"
 done
 # One overlay scene per part keeps the committed report small.
 bench report $(for part in $PARTS; do echo "results/$part"; done) --out results/report --scenes 24

@@ -14,10 +14,7 @@ def stored(model):
     """An ``ObjectModel`` as a dataset stores it (``StoredObject``), without writing a file."""
     from binsim.dataset import StoredObject
 
-    return StoredObject(name=model.name, mesh_vertices=np.asarray(model.mesh.vertices),
-                        mesh_faces=np.asarray(model.mesh.faces), model_points=model.model_points,
-                        model_normals=model.model_normals, diameter=model.diameter, symmetries=model.symmetries,
-                        units_in=model.units_in, source_sha256=model.source_sha256)
+    return StoredObject.from_model(model)
 
 
 def tiny_config(*sets, count=(3, 3)):

@@ -17,7 +17,8 @@ from binsim.units import pose_from_bop
 from binsim.generate import generate, make_setup
 from binsim.objects import load_object
 from conftest import point_mesh_distances, tiny_config
-from evaluate import report, results, runner
+from evaluate import report, results, runs
+from evaluate.estimators.preprocess import crop_scene
 from evaluate.cli import main as bench_main
 from evaluate.estimators import estimator_params
 
@@ -223,7 +224,7 @@ def test_bench_runs_on_a_bop_dataset_and_scores_it_like_the_h5(exported, tmp_pat
     assert on_bop == on_h5 and set(on_bop) == {"conrod", "pipe"}
     assert any(r[1] > 0 for r in on_bop.values())  # PPF finds parts in clean tiny scenes
     # A report reads the run's estimates back by (scene_id, im_id) and finds its dataset by hash.
-    run = report.load_run(tmp_path)
+    run = runs.load_run(tmp_path)
     assert len(run.hypotheses("ppf", 1)) == sum((r["scene_id"], r["im_id"]) == (1, 0) for r in rows) > 0
     assert len(report.scene_overlay_figure(run, 1).axes) >= 1
 
@@ -262,7 +263,7 @@ def test_a_plain_bop_dataset_with_many_images_per_scene(exported, tmp_path, caps
             assert sb.gt_object == [names[g] for g in sa.gt_object]
             assert np.allclose(sb.gt_T_camera_object, sa.gt_T_camera_object, atol=POSE_TOL, rtol=0)
             assert np.allclose(sb.T_world_camera, sa.T_world_camera, atol=POSE_TOL, rtol=0)
-            assert len(runner.crop_scene(sb, b.config).points) == len(sb.points)  # no bin: every point
+            assert len(crop_scene(sb, b.config).points) == len(sb.points)  # no bin: every point
             assert sb.attrs == {"scene_id": 0, "im_id": sb.index}
         # Estimators configured per part name fall back to their defaults for BOP's names.
         assert estimator_params("ppf", "obj_000001") == estimator_params("ppf")

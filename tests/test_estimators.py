@@ -1,6 +1,5 @@
 """Estimators: registry, protocol conformance of every registered estimator, PPF quality, ICP refinement."""
 
-import json
 import subprocess
 import sys
 import textwrap
@@ -15,8 +14,10 @@ import evaluate.estimators as estimators
 from binsim.errors import UsageError
 from binsim.generate import make_scene, make_setup
 from binsim.objects import load_object
-from evaluate.estimators import (Hypothesis, UnknownEstimatorError, available, estimator_params, make, register,
-                                 spec)
+from evaluate.estimators import (EstimatorCheckError, Hypothesis, UnknownEstimatorError, available,
+                                 check_estimator, estimator_params, make, register, spec)
+from evaluate.estimators.base import Estimator
+from evaluate.estimators.check import conformance_scenes
 from evaluate.estimators.icp import ICPRefined, refine
 from evaluate.estimators.pose_clustering import cluster_poses
 from evaluate.estimators.ppf_opencv import center_alpha
@@ -42,21 +43,14 @@ def conrod(conrod_model):
 
 
 @pytest.fixture(scope="module")
-def pile(conrod_model):
-    return _cropped_scene(conrod_model, 4)
-
-
-# 640 x 512 at twice the tiny focal length: a single clean conrod gives ~1700 points, enough for
-# the feature estimators' 10 mm grid (at 320 x 256, ~400 points, FGR's tuple test can come up empty)
-SINGLE_CAMERA = ["camera.width=640", "camera.height=512", "camera.fx=825.0", "camera.fy=825.0",
-                 "camera.cx=319.5", "camera.cy=255.5", "sensor=ideal"]
+def conformance():
+    """The conformance check's part and scenes: (model, single clean part, pile of 4)."""
+    return conformance_scenes()
 
 
 @pytest.fixture(scope="module")
-def single(conrod_model):
-    scene = _cropped_scene(conrod_model, 1, *SINGLE_CAMERA)
-    assert scene.visib_fract[0] > 0.9
-    return scene
+def pile(conformance):
+    return conformance[2]
 
 
 @pytest.fixture(scope="module")
@@ -86,7 +80,7 @@ def _errors(T, T_gt, symmetries):
 # -- conformance: every registered estimator, same checks ---------------------------------------
 
 @pytest.mark.parametrize("name", available())
-def test_estimator_conformance(name, conrod, single, pile):
+def test_estimator_conformance(name, conformance):
     params = estimator_params(name, "conrod")
     if "mutual_filter" in params:
         # Algorithm 5's reciprocity test leaves FGR without correspondences even on one clean part
@@ -94,37 +88,51 @@ def test_estimator_conformance(name, conrod, single, pile):
         params["mutual_filter"] = False
     est = make(name, **params)
     assert est.get_params() == params
-    json.dumps(est.get_params())
-    assert make(name, **est.get_params()).get_params() == params
     assert est.multi_pose == spec(name).multi_pose
-    with pytest.raises(RuntimeError, match="not fitted"):
-        est.estimate(single)
+    model, single, pile = conformance
+    assert single.visib_fract[0] > 0.9
+    check_estimator(est, model, single, pile, rebuild=lambda p: make(name, **p))
+    if est.multi_pose:
+        assert 1 <= len(est.estimate(single)) <= params["n_poses"] and len(est.estimate(pile)) <= params["n_poses"]
 
-    # a single fully visible part: every estimator must find something
-    assert est.fit(conrod) is est
-    hyps = est.estimate(single)
-    assert isinstance(hyps, list) and len(hyps) >= 1
-    assert len(hyps) == 1 if not est.multi_pose else len(hyps) <= params["n_poses"]
-    for h in hyps:
-        assert isinstance(h, Hypothesis) and isinstance(h.score, float)
-        _assert_rigid(h.T_camera_object)
-    scores = [h.score for h in hyps]
-    assert scores == sorted(scores, reverse=True)
 
-    again = make(name, **params).fit(conrod).estimate(single)
-    assert [h.score for h in again] == scores
-    assert all(np.array_equal(a.T_camera_object, b.T_camera_object) for a, b in zip(again, hyps))
+class _Broken(Estimator):
+    """A well-behaved estimator, except for the one flaw it is made with."""
 
-    # pick-and-remove on a small pile: the runner drops a found part's points and asks again;
-    # whatever comes back (possibly []) is well formed
-    others = pile.instance.ravel()[pile.pixel] != 0
-    for cloud in (pile.points, pile.points[others]):
-        out = est.estimate(replace(pile, points=cloud))
-        assert isinstance(out, list) and len(out) <= (1 if not est.multi_pose else params["n_poses"])
-        for h in out:
-            _assert_rigid(h.T_camera_object)
-    assert est.estimate(replace(pile, points=np.zeros((0, 3), np.float32))) == []
-    assert est.estimate(replace(pile, points=pile.points[:5])) == []
+    multi_pose = True
+
+    def __init__(self, flaw="none", seed=0):
+        self.flaw, self.seed = flaw, seed
+
+    def fit(self, model):
+        self.centre_ = np.asarray(model.model_points, float).mean(axis=0)
+        return None if self.flaw == "fit_returns_none" else self
+
+    def estimate(self, scene):
+        self._check_fitted()
+        if len(scene.points) < 10 and self.flaw != "answers_tiny_scenes":
+            return []
+        T = np.eye(4)
+        T[:3, 3] = np.asarray(scene.points, float).reshape(-1, 3).sum(axis=0) / max(len(scene.points), 1) - self.centre_
+        if self.flaw == "not_rigid":
+            T[0, 0] = 2.0
+        scores = [0.5, 1.0] if self.flaw == "unsorted" else [1.0, 0.5]
+        if self.flaw == "random":
+            scores = sorted(np.random.default_rng().random(2).tolist(), reverse=True)
+        return [Hypothesis(T, s) for s in scores]
+
+
+@pytest.mark.parametrize("flaw, rule", [
+    ("fit_returns_none", "fit\\(model\\) returns the estimator"),
+    ("not_rigid", "rigid"),
+    ("unsorted", "decreasing score"),
+    ("random", "same poses and scores"),
+    ("answers_tiny_scenes", "gives \\[\\]"),
+])
+def test_check_estimator_names_the_rule_broken(conformance, flaw, rule):
+    check_estimator(_Broken(), *conformance)  # the flawless one passes
+    with pytest.raises(EstimatorCheckError, match=rule):
+        check_estimator(_Broken(flaw), *conformance)
 
 
 def test_ppf_best_hypothesis_is_close_on_a_clean_scene(conrod, clean):

@@ -6,6 +6,7 @@ from scipy.spatial.transform import Rotation
 
 import bop_reference as bop
 from evaluate import recall
+from evaluate.operating_point import OperatingPoint
 from evaluate.symmetry import symmetry_transforms
 
 FLIP_X = [1, 0, 0, 0, 0, -1, 0, 0, 0, 0, -1, 0, 0, 0, 0, 1]
@@ -65,8 +66,8 @@ def test_hungarian_beats_greedy_and_both_are_reported(two_cubes):
     assert rec["hyp_cheapest"].tolist() == [0, 0]
     np.testing.assert_allclose(rec["hyp_te"], [7.0, 0.0])
     assert recall.top1_recall([rec]) == 1.0
-    assert recall.top1_recall([rec], tau_trans=7.0) == 0.0  # strict <
-    assert recall.total_recall([rec], tau_trans=13.0) == 0.5
+    assert recall.top1_recall([rec], OperatingPoint(tau_trans=7.0)) == 0.0  # strict <
+    assert recall.total_recall([rec], OperatingPoint(tau_trans=13.0)) == 0.5
 
 
 @pytest.fixture
@@ -101,11 +102,11 @@ def test_symmetric_scene_by_hand(pipes):
     assert np.isinf(rec["mssd"][2]).all() and np.isinf(rec["mssd"][0, 1:]).all()
     # Instance 1 (5 % visible) counts only with min_visib = 0.
     assert recall.total_recall([rec]) == 0.5
-    assert recall.total_recall([rec], min_visib=0.0) == pytest.approx(2 / 3)
-    assert recall.total_recall([rec], min_visib=0.5) == 0.5  # visib_fract >= min_visib counts
+    assert recall.total_recall([rec], OperatingPoint(min_visib=0.0)) == pytest.approx(2 / 3)
+    assert recall.total_recall([rec], OperatingPoint(min_visib=0.5)) == 0.5  # visib_fract >= min_visib counts
     # The best-scored hypothesis is right, but on an instance that does not count.
     assert recall.top1_recall([rec]) == 0.0
-    assert recall.top1_recall([rec], min_visib=0.0) == 1.0
+    assert recall.top1_recall([rec], OperatingPoint(min_visib=0.0)) == 1.0
 
 
 def test_records_agree_with_the_reference_definitions():
@@ -216,7 +217,7 @@ def test_evaluate_scene_rejects_bad_input(change, match):
 @pytest.mark.parametrize("call, match", [
     (lambda r: recall.recall_curves(r, kind="top5"), "kind must be"),
     (lambda r: recall.total_recall(r, matching="auction"), "matching must be"),
-    (lambda r: recall.total_recall(r, min_visib=2.0), "min_visib"),
+    (lambda r: recall.total_recall(r, OperatingPoint(min_visib=2.0)), "min_visib"),
     (lambda r: recall.recall_curves(r, tau_trans=np.ones((2, 2))), "1-D"),
     (lambda r: recall.bop_mssd_recall(r, thresholds=[]), "thresholds"),
 ])

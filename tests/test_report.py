@@ -3,14 +3,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import trimesh
 
 from binsim import dataset as ds_mod
+from binsim.camera import first_hits
 from binsim.errors import UsageError
 from binsim.generate import generate, make_setup
 from binsim.objects import load_object
+from binsim.pinhole import Camera
 from conftest import tiny_config
-from evaluate import bench, plots, report
+from evaluate import bench, plots, report, runs
 from evaluate.cli import main
+from evaluate.operating_point import OperatingPoint
+from evaluate.overlay import overlay_masks
 from evaluate.score import object_tables, scene_records
 
 
@@ -70,7 +75,7 @@ def test_histogram_bars_count_the_errors_below_the_limits(tiny_run):
 
 def test_overlay_counts_the_correct_assigned_instances(tiny_run):
     run_dir, summary = tiny_run
-    run = report.load_run(run_dir)
+    run = runs.load_run(run_dir)
     op = summary["operating_point"]
     with ds_mod.open(summary["dataset"]) as data:
         scene = data[1]
@@ -90,12 +95,14 @@ def test_overlay_counts_the_correct_assigned_instances(tiny_run):
     assert 0 < sum(c.get_gid() == "correct" for c in ax.collections) <= correct
 
 
-def test_render_labels_matches_the_dataset_instance_image(tiny_run):
+def test_first_hits_match_the_dataset_instance_image(tiny_run):
     _, summary = tiny_run
     with ds_mod.open(summary["dataset"]) as data:
         scene, obj = data[0], data.objects["conrod"]
-        labels = report.render_labels(scene.K, scene.depth.shape, [(obj.mesh_vertices, obj.mesh_faces)] * 3,
-                                      scene.gt_T_camera_object)
+        h, w = scene.depth.shape
+        mesh = trimesh.Trimesh(obj.mesh_vertices, obj.mesh_faces, process=False)
+        labels = first_hits(Camera(scene.K, w, h, np.eye(4)), [mesh] * len(scene.gt_object),
+                            scene.gt_T_camera_object)
     parts = scene.instance >= 0
     # The GT poses drawn alone (no bin) cover every part pixel, with the same ids where unoccluded.
     assert np.all(labels[parts] >= 0) and np.mean(labels[parts] == scene.instance[parts]) > 0.99
@@ -149,19 +156,18 @@ def test_a_summary_without_error_arrays_asks_for_a_rescore(tiny_run, tmp_path):
         v["objects"]["conrod"].pop("errors")
     (old / "summary.json").write_text(json.dumps(stale))
     with pytest.raises(UsageError, match="re-score it .*bench run ppf --data .* --resume"):
-        report.load_run(old)
+        runs.load_run(old)
 
 
 def test_overlay_sorts_each_picked_pose_into_one_category(tiny_run):
     run_dir, summary = tiny_run
-    run = report.load_run(run_dir)
+    run = runs.load_run(run_dir)
     op = summary["operating_point"]
     with ds_mod.open(summary["dataset"]) as data:
         for scene_id in summary["scenes"]:
             scene = data[scene_id]
             hyps = run.hypotheses("ppf+icp", scene_id)
-            masks = report.overlay_masks(scene, hyps, data.objects, op["tau_trans_mm"], op["tau_rot_deg"],
-                                         op["min_visib"])
+            masks = overlay_masks(scene, hyps, data.objects, OperatingPoint.from_dict(op))
             (rec,) = scene_records(scene, hyps, object_tables(data.objects))
             ok = (rec["inst_hyp"] >= 0) & (rec["inst_te"] < op["tau_trans_mm"]) & (rec["inst_re"] < op["tau_rot_deg"])
             top = set(np.argsort(-rec["scores"], kind="stable")[:len(scene.gt_object)].tolist())

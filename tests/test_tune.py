@@ -15,6 +15,7 @@ import yaml
 from binsim.errors import UsageError
 from evaluate import bench, runner, tune
 from evaluate.cli import main
+from evaluate.estimators import estimator_params
 
 # Two stages of FGR on the tiny scenes: 2 + 2 grid points, the second stage's start is the first's best.
 TINY_GRID = """
@@ -95,7 +96,7 @@ def test_tune_writes_grid_best_and_figure_and_bench_run_uses_best(tiny_data, tmp
 
     best = yaml.safe_load((out / "best.yaml").read_text())
     assert set(best) == {"defaults", "parts"} and set(best["parts"]) == {"conrod"}
-    assert bench.variant_params("fgr", "conrod", out / "best.yaml") == summary["params"]["fgr"]
+    assert estimator_params("fgr", "conrod", out / "best.yaml") == summary["params"]["fgr"]
     run = bench.run_benchmark(["fgr"], tiny_data, tmp_path / "run", with_icp=False, params_files=[out / "best.yaml"])
     sidecar = json.loads(next((tmp_path / "run").glob("fgr_*.json")).read_text())
     assert sidecar["params"]["conrod"] == summary["params"]["fgr"]
@@ -166,5 +167,5 @@ def test_best_yaml_of_ppf_has_the_icp_section_and_reads_back(tmp_path):
     doc = yaml.safe_load(path.read_text())
     assert set(doc) == {"defaults", "parts", "icp"}
     assert doc["parts"]["conrod"]["sampling_rate"] == 0.07
-    assert bench.variant_params("ppf", "conrod", path) == base
-    assert bench.variant_params("ppf+icp", "conrod", path) == icp
+    assert estimator_params("ppf", "conrod", path) == base
+    assert estimator_params("ppf+icp", "conrod", path) == icp

@@ -12,3 +12,4 @@ timeout: 900                      # seconds one scene may take before it counts 
 tau_trans: 40.0                   # mm  (thesis operating point)
 tau_rot: 30.0                     # degrees
 min_visib: 0.1                    # instances less visible than this do not count (BOP: 0.1)
+max_sym_disc_step: 0.01           # continuous symmetries sampled this finely, x diameter (BOP: 0.01)

@@ -15,15 +15,17 @@ which is read only when a name is not among the registered ones.
 import importlib
 from dataclasses import dataclass, field
 from functools import reduce
+from pathlib import Path
 
 from binsim.errors import UsageError
 from binsim.schema import check_keys, invalid, unknown
 
 from .base import Hypothesis
+from .check import EstimatorCheckError, check_estimator
 from .params import file_params
 
-__all__ = ["EstimatorSpec", "Hypothesis", "UnknownEstimatorError", "available", "estimator_params", "make",
-           "parse_name", "register", "spec"]
+__all__ = ["EstimatorCheckError", "EstimatorSpec", "Hypothesis", "UnknownEstimatorError", "available",
+           "check_estimator", "estimator_params", "make", "parse_name", "register", "spec"]
 
 ENTRY_POINT_GROUP = "binsim.estimators"
 ICP_SUFFIX = "+icp"
@@ -151,7 +153,7 @@ def spec(name):
     raise unknown(name, known, what="estimator", error=UnknownEstimatorError)
 
 
-def estimator_params(name, part=None):
+def estimator_params(name, part=None, params_file=None):
     """
     Parameters of an estimator for a part: the YAML defaults updated with the part's entries.
 
@@ -163,6 +165,9 @@ def estimator_params(name, part=None):
       ``icp`` section.
     part : str or None
       Part name (``"conrod"``); a part without an entry, or None, gets the defaults.
+    params_file : path or None
+      A file in the format of ``configs/estimators/<base>.yaml`` (such as ``bench tune``'s
+      ``best.yaml``) read in place of the base's config file, merged the same way.
 
     Returns
     -------
@@ -176,7 +181,10 @@ def estimator_params(name, part=None):
     """
     base, icp = parse_name(name)
     # Only a +icp name asks the registry: an unregistered name may still have (or lack) a file.
-    return file_params(base, part, icp, own_icp=icp and spec(base).icp_param is not None)
+    # The config directory joined with an absolute path is that path: a params file is read and
+    # validated exactly as a config file.
+    stem = base if params_file is None else str(Path(params_file).resolve().with_suffix(""))
+    return file_params(stem, part, icp, own_icp=icp and spec(base).icp_param is not None)
 
 
 def make(name, **params):

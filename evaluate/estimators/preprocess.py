@@ -1,14 +1,16 @@
 """Shared cloud preprocessing: bin cropping, camera-facing scene normals and the thesis' normal-aware voxel grid."""
 
 from contextlib import contextmanager
+from dataclasses import replace
 
 import numpy as np
 
 # Lef 2019, Algorithm 1: normals further apart than this stay in separate points of a voxel.
 MAX_NORMAL_ANGLE = np.radians(30.0)
+BIN_MARGIN = 0.005  # m: points this close to the bin floor or walls are the bin, not parts
 
 
-def crop_to_bin(points, T_world_camera, inner, margin=0.005):
+def crop_to_bin(points, T_world_camera, inner, margin=BIN_MARGIN):
     """
     Mask of the scene points inside the bin, off its floor and walls.
 
@@ -34,6 +36,17 @@ def crop_to_bin(points, T_world_camera, inner, margin=0.005):
     w = np.einsum("ij,nj->ni", T[:3, :3].copy(), p) + T[:3, 3]
     half_x, half_y = np.asarray(inner, dtype=np.float64)[:2] / 2 - margin
     return (np.abs(w[:, 0]) < half_x) & (np.abs(w[:, 1]) < half_y) & (w[:, 2] > margin)
+
+
+def crop_scene(scene, config):
+    """The scene restricted to points inside the bin interior (floor and walls removed).
+
+    A dataset without a bin in its config (a BOP dataset not made by binsim) keeps all points.
+    """
+    if "bin" not in config:
+        return scene
+    keep = crop_to_bin(scene.points, scene.T_world_camera, config["bin"]["inner"])
+    return replace(scene, points=scene.points[keep], pixel=scene.pixel[keep])
 
 
 def scene_normals(points, radius, max_nn):
