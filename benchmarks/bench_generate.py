@@ -43,18 +43,18 @@ def main(argv=None):
     poses = []  # of each scene's parts, for the sensor timings
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "bench.h5"
-        writer = DatasetWriter(out, cfg, [model])
-        for i in range(args.scenes):
-            scene, t = make_scene(setup, i)
-            poses.append(scene.gt_T_world_object)
+        with DatasetWriter(out, cfg, [model], args.scenes) as writer:
+            for i in range(args.scenes):
+                scene, t = make_scene(setup, i)
+                poses.append(scene.gt_T_world_object)
+                t0 = time.perf_counter()
+                writer.write(scene)
+                totals["write"] += time.perf_counter() - t0
+                for k in ("physics", "render"):
+                    totals[k] += t[k]
             t0 = time.perf_counter()
-            writer.write(scene)
+            writer.finish()
             totals["write"] += time.perf_counter() - t0
-            for k in ("physics", "render"):
-                totals[k] += t[k]
-        t0 = time.perf_counter()
-        writer.finish(args.scenes)
-        totals["write"] += time.perf_counter() - t0
         size = out.stat().st_size / args.scenes / 1e6
     n = args.scenes
     total = sum(totals.values()) / n

@@ -29,7 +29,7 @@ def _parser():
                                                     "(default from the config: gaussian)")
     g.add_argument("--units", choices=["m", "mm", "cm", "inch"], help="unit of a mesh given without sidecar")
     g.add_argument("--ply", type=Path, metavar="DIR", help="also write each scene cloud as PLY into DIR")
-    g.add_argument("--resume", action="store_true", help="finish an interrupted run of the same config")
+    g.add_argument("--resume", action="store_true", help="finish an interrupted run: same objects, config, seed and --scenes")
     g.add_argument("--overwrite", action="store_true", help="replace an existing dataset")
     parallel.add_arguments(g, "parallel scene processes, one CPU each (default: all CPUs; with Ray: all "
                               "cluster CPUs)")
@@ -110,6 +110,9 @@ def cmd_generate(args):
                          address=args.address)
     finally:
         bar.close()
+    if stats["complete"]:
+        print(f"{out} already holds this run, complete ({args.scenes} scenes); nothing written")
+        return
     n = max(stats["scenes"], 1)
     parts = np.array(stats["parts"] or [0])
     print(f"wrote {out} ({stats['size_bytes'] / 1e6:.1f} MB): {args.scenes} scene{'s' * (args.scenes != 1)}"

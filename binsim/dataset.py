@@ -4,15 +4,19 @@ Writing is crash safe. Each finished scene goes to its own shard file in
 ``<out>.parts/`` (written to a temporary name, then renamed), and the dataset is
 assembled from the shards into a temporary file that is renamed over ``<out>``
 at the end. A killed run leaves either no dataset or a complete one, plus the
-shards, from which ``resume`` carries on.
+shards, from which ``resume`` carries on; only the same run (same fingerprint)
+is continued. One writer at a time holds ``<out>.lock`` (docs/reliability.md).
 """
 
 import datetime
+import fcntl
 import hashlib
 import io
 import json
 import os
+import re
 import shutil
+import socket
 from importlib import metadata
 from pathlib import Path
 
@@ -57,6 +61,47 @@ def package_versions(names=_PACKAGES):
 def config_digest(config):
     """Stable hash of a resolved config: resume only continues the same run."""
     return hashlib.sha256(json.dumps(config, sort_keys=True).encode()).hexdigest()
+
+
+def run_record(config, models, n_scenes):
+    """What defines a run, as JSON data: two runs with equal records make the same scenes.
+
+    Parameters
+    ----------
+    config : dict
+        Resolved config (seed and ``objects`` included).
+    models : list of ObjectModel
+    n_scenes : int
+
+    Returns
+    -------
+    dict
+        ``format_version``, ``scenes``, ``config`` and per part what shapes its scenes
+        (mesh digest, units, physics and surface properties, symmetries).
+    """
+    parts = {m.name: dict(source_sha256=m.source_sha256, units_in=m.units_in, scale=m.scale, density=m.density,
+                          friction=m.friction, max_count=m.max_count, reflectance=m.reflectance,
+                          specular=m.specular, symmetries=m.symmetries) for m in models}
+    return json.loads(json.dumps(dict(format_version=FORMAT_VERSION, scenes=n_scenes, config=config, parts=parts)))
+
+
+def _fingerprint(record):
+    return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()
+
+
+def _flat(data, prefix=""):
+    if not isinstance(data, dict):
+        return {prefix[:-1]: data}
+    return {k: v for key, value in data.items() for k, v in _flat(value, f"{prefix}{key}.").items()}
+
+
+def _differences(stored, wanted, limit=3):
+    """``field = <stored> there, <wanted> here`` for the first fields where two run records differ."""
+    a, b = _flat(stored), _flat(wanted)
+    keys = [k for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
+    # "config.seed" is what the user set as --seed; the other sections keep their prefix.
+    shown = [f"{k.removeprefix('config.')} = {a.get(k)!r} there, {b.get(k)!r} here" for k in keys[:limit]]
+    return "; ".join(shown) + (f" (and {len(keys) - limit} more)" if len(keys) > limit else "")
 
 
 def _atomic_h5(path, fill):
@@ -128,27 +173,83 @@ def _write_scene(group, scene):
     g.attrs.update(scene.attrs)
 
 
+_TEMPORARY = re.compile(r"\.tmp\d+$")  # the suffix of _atomic_h5 and write_shard files
+
+
 class DatasetWriter:
-    """Writes scenes as crash-safe shards, then assembles the dataset file.
+    """Writes scenes as crash-safe shards, then assembles the dataset file; one writer per path at a time.
+
+    Use it as a context manager: it holds the lock ``<out>.lock`` (the owner's pid and host)
+    until the block ends, however it ends. If the block fails before any scene was written,
+    what this writer made (``<out>.parts``) is removed again, so a corrected rerun starts afresh.
 
     Parameters
     ----------
     path : path
         The dataset to make, e.g. ``datasets/conrod.h5``.
     config : dict
-        Fully resolved config; stored as YAML and hashed to guard ``resume``.
+        Fully resolved config; stored as YAML.
     models : list of ObjectModel
+    n_scenes : int
+        Scenes of the run; with ``config`` and ``models`` its fingerprint (:func:`run_record`).
     resume : bool
-        Continue a run whose shards exist; otherwise such shards are an error.
+        Continue the run whose shards exist (or accept the complete dataset of the same run);
+        a different run is refused with the differing fields named. Otherwise such shards are an error.
     overwrite : bool
         Replace an existing dataset (and stale shards).
+
+    Attributes
+    ----------
+    complete : bool
+        ``path`` already holds this run, complete (``resume`` only): nothing to write.
     """
 
-    def __init__(self, path, config, models, resume=False, overwrite=False):
+    def __init__(self, path, config, models, n_scenes, resume=False, overwrite=False):
         self.path = Path(path)
         self.parts = self.path.with_name(self.path.name + ".parts")
-        self.config = config
-        self.digest = config_digest(config)
+        self.lock = self.path.with_name(self.path.name + ".lock")
+        self.config, self.n_scenes = config, n_scenes
+        self.record = run_record(config, models, n_scenes)
+        self.fingerprint = _fingerprint(self.record)
+        self.complete, self._made_parts = False, False
+        self._lock_fd = self._acquire()
+        try:
+            self._remove_temporaries()
+            self._start(models, resume, overwrite)
+        except BaseException:
+            self.close(failed=True)
+            raise
+
+    def _acquire(self):
+        """Take ``<out>.lock``: an exclusive ``flock``, which the kernel drops when its owner dies."""
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        while True:
+            fd = os.open(self.lock, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                owner = os.read(fd, 200).decode(errors="replace").split()
+                os.close(fd)
+                who = f"pid {owner[0]} on {owner[1]}" if len(owner) == 2 else "another process"
+                raise UsageError(f"{self.path} is being written by {who} (lock {self.lock}); "
+                                 "wait for that run to end") from None
+            # The owner may have released and removed the file between our open and flock: lock the new one.
+            if self.lock.exists() and os.stat(self.lock).st_ino == os.fstat(fd).st_ino:
+                break
+            os.close(fd)
+        # A file left by a killed run (its pid gone) is stale: the kernel dropped its lock, so it was taken.
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()} {socket.gethostname()}\n".encode())
+        return fd
+
+    def _remove_temporaries(self):
+        """Half-written files of a killed run (``<out>.tmpNNN``, shards in the making): only a writer makes them."""
+        for folder, prefix in ((self.path.parent, self.path.name + ".tmp"), (self.parts, "")):
+            for p in folder.iterdir() if folder.is_dir() else ():
+                if p.name.startswith(prefix) and _TEMPORARY.search(p.name):
+                    p.unlink()
+
+    def _start(self, models, resume, overwrite):
         if overwrite and self.parts.exists():
             shutil.rmtree(self.parts)
         if self.path.exists() and not (overwrite or resume):
@@ -156,24 +257,39 @@ class DatasetWriter:
         if self.parts.exists() and not resume:
             raise UsageError(f"{self.parts} holds an interrupted run; pass --resume to finish it "
                              "or --overwrite to start again")
-        self.parts.mkdir(parents=True, exist_ok=True)
         meta = self.parts / "meta.h5"
         if meta.exists():
-            with h5py.File(meta, "r") as f:
-                if f.attrs.get("config_digest") != self.digest:
-                    raise UsageError(f"--resume: {self.parts} was made with a different config or seed; "
-                                     "use the same options, or --overwrite to start again")
-                if f.attrs.get("format_version") != FORMAT_VERSION:
-                    raise UsageError(f"--resume: {self.parts} holds format_version {f.attrs.get('format_version')} "
-                                     f"scenes, this binsim writes {FORMAT_VERSION}; --overwrite to start again")
+            self._check_same_run(meta, self.parts)
+        elif resume and self.path.exists():
+            self._check_same_run(self.path, self.path)  # refused unless it is this run, complete
+            self.complete = True
         else:
+            self._made_parts = not self.parts.exists()
+            self.parts.mkdir(exist_ok=True)
             _atomic_h5(meta, lambda f: self._write_meta(f, models))
+
+    def _check_same_run(self, file, what):
+        try:
+            with h5py.File(file, "r") as f:
+                attrs = dict(f.attrs)
+        except OSError:
+            raise UsageError(f"--resume: {what} is not a binsim dataset; --overwrite to replace it") from None
+        if attrs.get("format_version") != FORMAT_VERSION:
+            raise UsageError(f"--resume: {what} holds format_version {attrs.get('format_version')} "
+                             f"scenes, this binsim writes {FORMAT_VERSION}; --overwrite to start again")
+        if attrs.get("fingerprint") != self.fingerprint:
+            stored = json.loads(attrs["run"]) if "run" in attrs else None
+            why = _differences(stored, self.record) if stored else "made by an older binsim (no run record)"
+            raise UsageError(f"--resume: {what} is another run: {why}; use the same options, "
+                             "or --overwrite to start again")
 
     def _write_meta(self, f, models):
         f.attrs.update(format=FORMAT, format_version=FORMAT_VERSION, binsim_version=__version__,
                        created=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
                        seed=self.config["seed"], config=yaml.safe_dump(self.config, sort_keys=False),
-                       config_digest=self.digest, versions=json.dumps(package_versions()))
+                       config_digest=config_digest(self.config), n_scenes=self.n_scenes,
+                       run=json.dumps(self.record), fingerprint=self.fingerprint,
+                       versions=json.dumps(package_versions()))
         objects = f.create_group("objects")
         for model in models:
             if model.name not in objects:
@@ -184,6 +300,8 @@ class DatasetWriter:
 
     def done(self):
         """Indices of scenes already written (from an earlier, interrupted run)."""
+        if self.complete:
+            return list(range(self.n_scenes))
         return sorted(int(p.stem.split("_")[1]) for p in self.parts.glob("scene_*.h5"))
 
     def write(self, scene):
@@ -201,9 +319,11 @@ class DatasetWriter:
             if tmp.exists():
                 tmp.unlink()
 
-    def finish(self, n_scenes):
+    def finish(self):
         """Assemble scenes ``0..n_scenes-1`` into the dataset file and remove the shards."""
-        missing = sorted(set(range(n_scenes)) - set(self.done()))
+        if self.complete:
+            return
+        missing = sorted(set(range(self.n_scenes)) - set(self.done()))
         if missing:
             raise RuntimeError(f"cannot finish {self.path}: scenes {missing[:5]} are not written")
 
@@ -212,13 +332,28 @@ class DatasetWriter:
                 f.attrs.update(meta.attrs)
                 meta.copy(meta["objects"], f, "objects")
             scenes = f.create_group("scenes")
-            for i in range(n_scenes):
+            for i in range(self.n_scenes):
                 with h5py.File(self._shard(i), "r") as shard:
                     shard.copy(shard["scenes"][scene_name(i)], scenes, scene_name(i))
 
-        self.path.parent.mkdir(parents=True, exist_ok=True)
         _atomic_h5(self.path, fill)
         shutil.rmtree(self.parts)
+
+    def close(self, failed=False):
+        """Release the lock; after a failed start (no scene written), remove the ``<out>.parts`` it made."""
+        if self._lock_fd is None:
+            return
+        if failed and self._made_parts and self.parts.exists() and not self.done():
+            shutil.rmtree(self.parts)
+        self.lock.unlink(missing_ok=True)  # before the fd closes, so a waiter never locks a removed file
+        os.close(self._lock_fd)
+        self._lock_fd = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, *exc):
+        self.close(failed=exc_type is not None)
 
 
 class Dataset(Reader):
@@ -246,8 +381,27 @@ class Dataset(Reader):
                              f"(this binsim reads {', '.join(map(str, READS))})")
         self.attrs = dict(self._f.attrs)
         self.config = yaml.safe_load(self.attrs["config"])
-        self._names = sorted(self._f["scenes"])
+        self._names = self._scene_names()
         self.objects = {name: _read_object(name, g) for name, g in self._f["objects"].items()}
+
+    def _scene_names(self):
+        """The scene groups 000000.. in order; a missing or unexpected group is an error, never renumbered."""
+        for group in ("objects", "scenes"):
+            if group not in self._f:
+                self._f.close()
+                raise UsageError(f"{self.path}: group /{group} is missing; the file is damaged")
+        names = set(self._f["scenes"])
+        # n_scenes is stored since the run record was; older files are checked for gaps only.
+        n = int(self.attrs.get("n_scenes", len(names)))
+        expected = [scene_name(i) for i in range(n)]
+        missing, extra = [x for x in expected if x not in names], sorted(names - set(expected))
+        if missing or extra:
+            self._f.close()
+            what = (f"scene group(s) {', '.join(missing[:5])} missing" if missing
+                    else f"unexpected scene group(s) {', '.join(extra[:5])}")
+            raise UsageError(f"{self.path}: {what} (/scenes must hold 000000..{n - 1:06d}, n_scenes = {n}); "
+                             "the file is damaged")
+        return expected
 
     def __len__(self):
         return len(self._names)

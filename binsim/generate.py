@@ -33,10 +33,7 @@ def make_setup(config, models):
         if not path.exists():
             raise UsageError(f"config field 'bin.mesh' = {str(path)!r}: file not found")
         bin_mesh, _ = repair(read_mesh(path))
-    try:
-        camera = cam.camera_from_config(config["camera"])
-    except ValueError as e:
-        raise UsageError(f"config field 'camera': {e}") from None
+    camera = cam.camera_from_config(config["camera"])  # checked by config.resolve: a finite pose that sees the bin
     static = [bin_mesh if bin_mesh is not None else simulate.box_bin(config["bin"]["inner"], config["bin"]["wall"])]
     return Setup(config, list(models), camera, bin_mesh, static)
 
@@ -169,7 +166,8 @@ def generate(setup, out, n_scenes, resume=False, overwrite=False, ply_dir=None, 
     out : path
     n_scenes : int
     resume, overwrite : bool
-        See :class:`binsim.dataset.DatasetWriter`.
+        See :class:`binsim.dataset.DatasetWriter`; resuming a complete dataset of the same run
+        writes nothing (``resumed == n_scenes``).
     ply_dir : path or None
         Also write ``<ply_dir>/<index>.ply`` per scene.
     progress : callable or None
@@ -184,34 +182,36 @@ def generate(setup, out, n_scenes, resume=False, overwrite=False, ply_dir=None, 
     -------
     dict
         Summary: scenes, parts per scene, dropped parts, mean visibility,
-        per-stage seconds summed over workers, and ``wall`` seconds.
+        per-stage seconds summed over workers, and ``wall`` seconds; ``complete``
+        when ``out`` already held the whole run.
     """
     start = time.perf_counter()
-    writer = DatasetWriter(out, setup.config, setup.models, resume=resume, overwrite=overwrite)
-    done = set(writer.done())
-    if ply_dir:
-        Path(ply_dir).mkdir(parents=True, exist_ok=True)
-    stats = {"scenes": 0, "resumed": len(done & set(range(n_scenes))), "parts": [], "dropped": 0,
-             "visib": [], "physics": 0.0, "render": 0.0, "write": 0.0, "unsettled": 0}
-    todo = [i for i in range(n_scenes) if i not in done]
-    for index, (data, info, t) in parallel.imap_unordered(make_shard, setup, todo, workers, executor, address):
-        t0 = time.perf_counter()
-        writer.write_shard(index, data)
+    stats = {"scenes": 0, "resumed": 0, "parts": [], "dropped": 0, "visib": [], "physics": 0.0, "render": 0.0,
+             "write": 0.0, "unsettled": 0}
+    with DatasetWriter(out, setup.config, setup.models, n_scenes, resume=resume, overwrite=overwrite) as writer:
+        done = set(writer.done())
+        stats["resumed"], stats["complete"] = len(done), writer.complete
         if ply_dir:
-            write_ply(Path(ply_dir) / f"{index:06d}.ply", scene_from_shard(data))
-        t["write"] += time.perf_counter() - t0
-        for k in ("physics", "render", "write"):
-            stats[k] += t[k]
-        stats["scenes"] += 1
-        stats["parts"].append(info["parts"])
-        stats["dropped"] += info["n_dropped"]
-        stats["unsettled"] += not info["settled"]
-        stats["visib"].extend(info["visib_fract"])
-        if progress:
-            progress(info, t)
-    t0 = time.perf_counter()
-    writer.finish(n_scenes)
-    stats["write"] += time.perf_counter() - t0
+            Path(ply_dir).mkdir(parents=True, exist_ok=True)
+        todo = [i for i in range(n_scenes) if i not in done]
+        for index, (data, info, t) in parallel.imap_unordered(make_shard, setup, todo, workers, executor, address):
+            t0 = time.perf_counter()
+            if ply_dir:  # before the shard: a written shard means the scene is done, its PLY included
+                write_ply(Path(ply_dir) / f"{index:06d}.ply", scene_from_shard(data))
+            writer.write_shard(index, data)
+            t["write"] += time.perf_counter() - t0
+            for k in ("physics", "render", "write"):
+                stats[k] += t[k]
+            stats["scenes"] += 1
+            stats["parts"].append(info["parts"])
+            stats["dropped"] += info["n_dropped"]
+            stats["unsettled"] += not info["settled"]
+            stats["visib"].extend(info["visib_fract"])
+            if progress:
+                progress(info, t)
+        t0 = time.perf_counter()
+        writer.finish()
+        stats["write"] += time.perf_counter() - t0
     stats["size_bytes"] = Path(out).stat().st_size
     stats["wall"] = time.perf_counter() - start
     return stats

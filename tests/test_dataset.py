@@ -97,11 +97,12 @@ def test_other_versions_and_resume_across_versions_are_refused(made, tmp_path):
         dataset.open(bad)
     setup = made[1]
     out = tmp_path / "r.h5"
-    dataset.DatasetWriter(out, setup.config, setup.models)
+    with dataset.DatasetWriter(out, setup.config, setup.models, 2):
+        pass
     with h5py.File(tmp_path / "r.h5.parts" / "meta.h5", "a") as f:
         f.attrs["format_version"] = 1
     with pytest.raises(UsageError, match="format_version 1"):
-        dataset.DatasetWriter(out, setup.config, setup.models, resume=True)
+        dataset.DatasetWriter(out, setup.config, setup.models, 2, resume=True)
 
 
 def test_info_shows_bytes_per_scene_by_array(made):
