@@ -5,7 +5,7 @@ from dataclasses import dataclass
 import numpy as np
 import open3d as o3d
 
-from .pinhole import Camera, pixel_rays
+from .pinhole import Camera, look_at, pixel_rays
 
 BACKGROUND = -1
 # Threads per ray cast. binsim parallelises over scenes (``--workers``), so a worker is one CPU:
@@ -41,35 +41,6 @@ class Frame:
     px_all: np.ndarray
     normals: np.ndarray = None
     raycaster: object = None
-
-
-def look_at(position, target, up):
-    """OpenCV-frame camera pose at ``position`` looking at ``target``.
-
-    Parameters
-    ----------
-    position, target : (3,) float
-        World points, metres.
-    up : (3,) float
-        World direction shown as "up" in the image (towards -y of the camera).
-
-    Returns
-    -------
-    (4, 4) float
-        ``T_world_camera``.
-    """
-    position = np.asarray(position, dtype=float)
-    z = np.asarray(target, dtype=float) - position
-    z /= np.linalg.norm(z)
-    x = np.cross(-np.asarray(up, dtype=float), z)
-    if np.linalg.norm(x) < 1e-9:
-        raise ValueError("camera.up must not be parallel to the viewing direction")
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    T = np.eye(4)
-    T[:3, :3] = np.column_stack([x, y, z])
-    T[:3, 3] = position
-    return T
 
 
 def camera_from_config(cfg):

@@ -2,11 +2,13 @@
 
 import copy
 
+import numpy as np
 import yaml
 
 from .errors import UsageError
 from . import presets
 from .paths import CONFIG_DIR
+from .pinhole import look_at
 from .schema import Number, invalid, load_yaml, unknown
 
 DEFAULT_SCENE = CONFIG_DIR / "scene" / "default.yaml"
@@ -33,6 +35,8 @@ _RULES = {
     "camera.height": Number(min=1, max=8192, integer=True),
     "camera.fx": Number(min=0, min_open=True, noun="a focal length", unit="px"),
     "camera.fy": Number(min=0, min_open=True, noun="a focal length", unit="px"),
+    "camera.cx": Number(null="the image centre, (width - 1) / 2", unit="px"),
+    "camera.cy": Number(null="the image centre, (height - 1) / 2", unit="px"),
     "model_points": Number(min=16, max=1_000_000, integer=True),
 }
 _VECTORS = {"bin.inner": 3, "camera.position": 3, "camera.look_at": 3, "camera.up": 3}
@@ -90,7 +94,7 @@ def _check_leaf(field, value, default):
         if not isinstance(value, bool):
             raise invalid(field, value, "true or false")
         return value
-    if isinstance(default, (int, float)):
+    if isinstance(default, (int, float)) or field in _RULES:
         return _RULES.get(field, Number(integer=isinstance(default, int))).check(value, field)
     if isinstance(default, str) and not isinstance(value, str):
         raise invalid(field, value, "a string")
@@ -103,6 +107,34 @@ def _check_count(value):
     lo = Number(min=0, integer=True).check(value[0], "count[0]")
     hi = Number(min=max(lo, 1), integer=True, null="the part's max_count").check(value[1], "count[1]")
     return [lo, hi]
+
+
+def _resolve_camera(cam):
+    """Fill in a centred principal point and refuse a camera that cannot see the bin.
+
+    The world origin is the centre of the bin floor (box bin and bin mesh alike), so it must
+    lie in front of the camera and inside the image.
+    """
+    for c, size in (("cx", "width"), ("cy", "height")):
+        if cam[c] is None:
+            cam[c] = (cam[size] - 1) / 2
+        Number(min=0, max=cam[size] - 1, noun=f"a coordinate inside the {cam['width']}x{cam['height']} image,",
+               unit="px").check(cam[c], f"camera.{c}")
+    try:
+        T_world_camera = look_at(cam["position"], cam["look_at"], cam["up"])
+    except ValueError as e:
+        raise UsageError(f"config field 'camera' = position {cam['position']}, look_at {cam['look_at']}, "
+                         f"up {cam['up']}: {e}") from None
+    x, y, z = np.linalg.inv(T_world_camera)[:3, 3]  # the bin floor centre in the camera frame
+    if z <= 0:
+        where = "behind the camera"
+    else:
+        u, v = cam["fx"] * x / z + cam["cx"], cam["fy"] * y / z + cam["cy"]
+        if 0 <= u <= cam["width"] - 1 and 0 <= v <= cam["height"] - 1:
+            return
+        where = f"at pixel ({u:.0f}, {v:.0f}), outside the {cam['width']}x{cam['height']} image"
+    raise UsageError(f"config field 'camera' = position {cam['position']}, look_at {cam['look_at']}: "
+                     f"must see the bin floor centre (the world origin), which is {where}")
 
 
 def _validate(cfg, defaults, prefix=""):
@@ -129,8 +161,8 @@ def resolve(config_file=None, sets=None, **fields):
     Returns
     -------
     dict
-        Every field, validated and typed; ``sensor`` is the resolved preset (see
-        :func:`binsim.presets.resolve`).
+        Every field, validated and typed; ``camera.cx`` / ``cy`` filled in when null;
+        ``sensor`` is the resolved preset (see :func:`binsim.presets.resolve`).
     """
     defaults = load_yaml(DEFAULT_SCENE)
     sets = list(sets or ())
@@ -148,5 +180,6 @@ def resolve(config_file=None, sets=None, **fields):
     for layer in (file_layer, set_layer, flag_layer):
         cfg = merge(cfg, layer)
     _validate(cfg, defaults)
+    _resolve_camera(cfg["camera"])
     cfg["sensor"] = presets.resolve(sensor, refine)
     return cfg

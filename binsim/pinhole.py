@@ -1,4 +1,4 @@
-"""Pinhole camera geometry in numpy: intrinsics and pose, pixel rays, back-projection of depth."""
+"""Pinhole camera geometry in numpy: intrinsics and pose, look-at poses, pixel rays, back-projection of depth."""
 
 from dataclasses import dataclass
 from functools import lru_cache
@@ -24,6 +24,42 @@ class Camera:
     width: int
     height: int
     T_world_camera: np.ndarray
+
+
+def look_at(position, target, up):
+    """OpenCV-frame camera pose at ``position`` looking at ``target``.
+
+    Parameters
+    ----------
+    position, target : (3,) float
+        World points, metres.
+    up : (3,) float
+        World direction shown as "up" in the image (towards -y of the camera).
+
+    Returns
+    -------
+    (4, 4) float
+        ``T_world_camera``.
+
+    Raises
+    ------
+    ValueError
+        If ``target`` equals ``position`` or ``up`` is parallel to the viewing direction.
+    """
+    position = np.asarray(position, dtype=float)
+    z = np.asarray(target, dtype=float) - position
+    if not np.linalg.norm(z) > 1e-9:
+        raise ValueError("the camera looks at its own position: look_at must differ from position")
+    z /= np.linalg.norm(z)
+    x = np.cross(-np.asarray(up, dtype=float), z)
+    if not np.linalg.norm(x) > 1e-9:
+        raise ValueError("up must not be zero or parallel to the viewing direction look_at - position")
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([x, y, z])
+    T[:3, 3] = position
+    return T
 
 
 @lru_cache(maxsize=4)

@@ -26,8 +26,8 @@ camera:
   height: 1024
   fx: 1650.0                  # pixels; sees the 0.80 x 0.60 bin floor from 1.5 m with margin
   fy: 1650.0
-  cx: 639.5
-  cy: 511.5
+  cx: null                    # principal point, pixels; null = the image centre, (width - 1) / 2
+  cy: null                    # null = (height - 1) / 2
   position: [0.0, 0.0, 1.5]   # world
   look_at: [0.0, 0.0, 0.0]
   up: [0.0, 1.0, 0.0]         # world direction that appears as image "up" (-y of the camera)
