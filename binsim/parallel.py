@@ -115,14 +115,22 @@ def imap_unordered(fn, shared, items, workers=1, executor="local", address=None)
 _shared = {}
 
 
-def _die_with_parent():
-    # A SIGKILLed parent never tells its pool; without this, workers would wait on their queue forever.
+def _exit_when_parent_ends():
     multiprocessing.connection.wait([multiprocessing.parent_process().sentinel])
     os._exit(1)
 
 
+def exit_with_parent():
+    """In a spawned worker process: end it as soon as its parent ends, however the parent ends.
+
+    A SIGKILLed parent never tells its workers; without this they would wait on their
+    queue (or go on with a task) as orphans.
+    """
+    threading.Thread(target=_exit_when_parent_ends, daemon=True).start()
+
+
 def _init_worker(fn, shared):
-    threading.Thread(target=_die_with_parent, daemon=True).start()
+    exit_with_parent()
     _shared["call"] = fn, shared
 
 

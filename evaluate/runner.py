@@ -5,7 +5,9 @@ spawn, or Ray actors), which fit once per object and then estimate scene after
 scene through :mod:`evaluate.protocols` (which decides what one scene asks of
 the estimator). A worker that raises records ``error`` for that scene; one that
 crashes or exceeds the timeout is killed, the scene records ``error``/``timeout``,
-and a fresh worker carries on, so one bad scene costs one scene. Every finished
+and a fresh worker carries on, so one bad scene costs one scene. A fit that
+raises or exceeds the timeout ends the run with one line naming the estimator
+(its workers killed); workers end with the process that started them. Every finished
 scene is appended as a JSON line to ``<out>/<estimator>.progress.jsonl`` at
 once; a rerun with ``resume`` skips those scenes.
 """
@@ -20,6 +22,7 @@ from pathlib import Path
 
 from binsim import dataset as ds_mod
 from binsim.errors import UsageError
+from binsim.parallel import exit_with_parent
 
 from .protocols import estimate_scene, fit_job
 
@@ -81,11 +84,15 @@ class _Server:
 
 def _serve(conn, jobs):
     """Worker process: fit, then answer tasks until told to stop (None)."""
+    exit_with_parent()
+    conn.send({"fitting": True})  # the fit's timeout starts now, after the process start and imports
     try:
         server = _Server(jobs)
-    except UsageError as e:  # a parameter the estimator refuses: the user's error, told as one line
+    except Exception as e:  # a refused parameter (the user's error) or a failing fit: told as one line
+        message = ({"usage_error": str(e)} if isinstance(e, UsageError)
+                   else {"fit_error": f"{type(e).__name__}: {e}"})
         try:
-            conn.send({"usage_error": str(e)})
+            conn.send(message)
         except OSError:  # the run already stopped on another worker's message
             pass
         return
@@ -107,6 +114,7 @@ class _Worker:
         self.proc = ctx.Process(target=_serve, args=(child, jobs), daemon=True)
         self.proc.start()
         child.close()
+        # Until it is ready, ``started`` times the fit (from the worker's "fitting" message).
         self.task, self.started, self.ready, self.fit_time = None, None, False, None
 
     @staticmethod
@@ -124,6 +132,7 @@ class _Worker:
         try:
             return self.conn.recv()
         except (EOFError, OSError):
+            self.proc.join(timeout=5)  # the pipe closes just before the process ends: wait for its exit code
             raise _Died(f"worker died (exit code {self.proc.exitcode})") from None
 
     def alive(self):
@@ -152,7 +161,8 @@ class _RayWorker:
 
         self.actor = ray.remote(num_cpus=1, max_restarts=0)(_Server).remote(jobs)
         self.pending = self.actor.ready.remote()
-        self.task, self.started, self.ready, self.fit_time = None, None, False, None
+        # An actor fits in its constructor: its fit is timed from the start.
+        self.task, self.started, self.ready, self.fit_time = None, time.monotonic(), False, None
 
     @staticmethod
     def wait(workers, timeout):
@@ -280,38 +290,51 @@ def run_tasks(jobs, tasks, progress_path, workers=1, timeout=None, on_result=Non
 
         name = next(iter(jobs.values()))["estimator"]
         queue = list(todo)
-        while pool and (queue or any(w.task is not None for w in pool)):
+        try:
+            while pool and (queue or any(w.task is not None for w in pool)):
+                for w in pool:
+                    if w.ready and w.task is None and queue:
+                        w.submit(queue.pop(0))
+                busy = [w for w in pool if w.task is not None or not w.ready]
+                if not busy:
+                    break
+                make_worker.wait(busy, 0.2)
+                for w in list(busy):
+                    if w.answered():
+                        try:
+                            msg = w.receive()
+                        except _Died as e:
+                            if not w.ready:
+                                raise UsageError(f"estimator {name!r} could not be fitted: {e}") from None
+                            failed(w, "error", str(e))
+                            continue
+                        if not w.ready:
+                            if "fitting" in msg:
+                                w.started = time.monotonic()
+                                continue
+                            if "usage_error" in msg:
+                                raise UsageError(msg["usage_error"])
+                            if "fit_error" in msg:
+                                raise UsageError(f"estimator {name!r} could not be fitted: {msg['fit_error']}")
+                            w.ready, w.fit_time = True, msg["fit_time"]
+                            fit_time = fit_time or msg["fit_time"]
+                            continue
+                        w.task = None
+                        record(msg)
+                    elif not w.alive():
+                        if not w.ready:
+                            raise UsageError(f"estimator {name!r} could not be fitted: worker died "
+                                             f"(exit code {w.proc.exitcode})")
+                        failed(w, "error", f"worker died (exit code {w.proc.exitcode})")
+                    elif timeout and w.started is not None and time.monotonic() - w.started > timeout:
+                        if not w.ready:
+                            raise UsageError(f"estimator {name!r} could not be fitted within the timeout, "
+                                             f"{timeout:g} s (--timeout)")
+                        failed(w, "timeout", f"no answer within {timeout:g} s")
+        except BaseException:  # a failed fit, Ctrl-C: no worker outlives the run
             for w in pool:
-                if w.ready and w.task is None and queue:
-                    w.submit(queue.pop(0))
-            busy = [w for w in pool if w.task is not None or not w.ready]
-            if not busy:
-                break
-            make_worker.wait(busy, 0.2)
-            for w in list(busy):
-                if w.answered():
-                    try:
-                        msg = w.receive()
-                    except _Died as e:
-                        if w.task is None:
-                            raise RuntimeError(f"estimator {name!r} {e} while fitting") from None
-                        failed(w, "error", str(e))
-                        continue
-                    if not w.ready:
-                        if "usage_error" in msg:
-                            raise UsageError(msg["usage_error"])
-                        w.ready, w.fit_time = True, msg["fit_time"]
-                        fit_time = fit_time or msg["fit_time"]
-                        continue
-                    w.task = None
-                    record(msg)
-                elif not w.alive():
-                    if w.task is None:
-                        raise RuntimeError(f"estimator {name!r} worker died while fitting "
-                                           f"(exit code {w.proc.exitcode})")
-                    failed(w, "error", f"worker died (exit code {w.proc.exitcode})")
-                elif timeout and w.task is not None and time.monotonic() - w.started > timeout:
-                    failed(w, "timeout", f"no answer within {timeout:g} s")
+                w.kill()
+            raise
         for w in pool:
             w.stop()
     return {t: done[t] for t in tasks}, fit_time

@@ -50,3 +50,17 @@ class Crashing(Faulty):
 
     def __init__(self, mode="crash", bad_scene=1, seed=0):
         super().__init__(mode, bad_scene, seed)
+
+
+class FitHanging(Faulty):
+    """Never finishes fitting."""
+
+    def fit(self, model):
+        time.sleep(3600)
+
+
+class FitFailing(Faulty):
+    """Raises while fitting."""
+
+    def fit(self, model):
+        raise RuntimeError("fit exploded")
