@@ -29,7 +29,8 @@ def _parser():
                                                     "(default from the config: gaussian)")
     g.add_argument("--units", choices=["m", "mm", "cm", "inch"], help="unit of a mesh given without sidecar")
     g.add_argument("--ply", type=Path, metavar="DIR", help="also write each scene cloud as PLY into DIR")
-    g.add_argument("--resume", action="store_true", help="finish an interrupted run: same objects, config, seed and --scenes")
+    g.add_argument("--resume", action="store_true",
+                   help="finish an interrupted run (same objects, config, seed, --scenes)")
     g.add_argument("--overwrite", action="store_true", help="replace an existing dataset")
     parallel.add_arguments(g, "parallel scene processes, one CPU each (default: all CPUs; with Ray: all "
                               "cluster CPUs)")

@@ -59,7 +59,7 @@ def package_versions(names=_PACKAGES):
 
 
 def config_digest(config):
-    """Stable hash of a resolved config: resume only continues the same run."""
+    """Stable hash of a resolved config, stored as ``config_digest``; resume compares the run's ``fingerprint``."""
     return hashlib.sha256(json.dumps(config, sort_keys=True).encode()).hexdigest()
 
 
