@@ -234,8 +234,11 @@ class DatasetWriter:
                 raise UsageError(f"{self.path} is being written by {who} (lock {self.lock}); "
                                  "wait for that run to end") from None
             # The owner may have released and removed the file between our open and flock: lock the new one.
-            if self.lock.exists() and os.stat(self.lock).st_ino == os.fstat(fd).st_ino:
-                break
+            try:
+                if os.stat(self.lock).st_ino == os.fstat(fd).st_ino:
+                    break
+            except FileNotFoundError:
+                pass
             os.close(fd)
         # A file left by a killed run (its pid gone) is stale: the kernel dropped its lock, so it was taken.
         os.ftruncate(fd, 0)
