@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 from scipy.spatial import ConvexHull, QhullError
-from scipy.spatial.distance import pdist
+from scipy.spatial.distance import cdist
 
 from . import collision
 from .errors import UsageError
@@ -180,6 +180,10 @@ def read_mesh(path):
         raise UsageError(f"mesh {path}: cannot be read ({type(e).__name__}: {e})".split("\n")[0]) from None
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
         raise UsageError(f"mesh {path}: holds no triangles (empty, or a point cloud)")
+    bad = np.flatnonzero(~np.isfinite(loaded.vertices).all(axis=1))
+    if bad.size:
+        raise invalid(f"vertex {bad[0]}", loaded.vertices[bad[0]].tolist(), "finite numbers", what="mesh",
+                      where=path)
     return loaded
 
 
@@ -267,7 +271,7 @@ def load_object(spec, units=None, n_points=4096, seed=0):
     if len(mesh.faces) == 0 or mesh.area <= 0:
         raise UsageError(f"mesh {mesh_path}: degenerate (no triangle with area)")
     mesh.apply_scale(s)
-    diameter = _diameter(mesh.vertices)
+    diameter = _diameter(mesh.vertices, mesh_path)
     lo, hi = PLAUSIBLE_DIAMETER
     if not lo <= diameter <= hi:
         raise UsageError(f"mesh {mesh_path}: diameter {diameter:.4g} m with units '{units}' is implausible "
@@ -322,11 +326,21 @@ def sample_surface(mesh, n_points, seed=0):
     return pts.astype(np.float32), mesh.face_normals[face_idx].astype(np.float32)
 
 
-def _diameter(vertices):
-    """Largest vertex-to-vertex distance, searched on the convex hull's vertices."""
+# Distances computed per block in _diameter: about 32 MB of float64, whatever the mesh.
+_DIAMETER_BLOCK = 1 << 22
+
+
+def _diameter(vertices, path):
+    """Largest vertex-to-vertex distance; a flat mesh (no volume) is refused.
+
+    The farthest pair of a point set lies on its convex hull, so only the hull's vertices
+    are searched, in blocks of bounded memory: exact, also for meshes of millions of
+    triangles (all vertex pairs would need hundreds of GB).
+    """
     v = np.asarray(vertices, dtype=float)
     try:
         v = v[ConvexHull(v).vertices]
-    except QhullError:  # flat input: all vertices
-        pass
-    return float(pdist(v).max())
+    except QhullError:  # fewer than 4 points off one plane: pybullet cannot give it mass either
+        raise UsageError(f"mesh {path}: flat (all vertices in one plane); a part must enclose a volume") from None
+    step = max(1, _DIAMETER_BLOCK // len(v))
+    return float(max(cdist(v[i:i + step], v).max() for i in range(0, len(v), step)))

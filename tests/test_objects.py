@@ -1,3 +1,4 @@
+import re
 import tempfile
 
 import numpy as np
@@ -114,3 +115,34 @@ def test_unwritable_home_caches_in_the_temporary_directory_and_warns(tmp_path, b
     caplog.clear()
     assert load_object(bracket_stl, units="mm", n_points=16).collision_file == m.collision_file
     assert not caplog.records  # found in the fallback: neither decomposed nor warned again
+
+
+def test_diameter_is_the_farthest_vertex_pair_in_bounded_memory():
+    import tracemalloc
+
+    from scipy.spatial.distance import pdist
+
+    from binsim.objects import _diameter, builtin_names
+
+    for name in builtin_names():  # the hull search gives the all-pairs value, to the bit
+        m = load_object(name, n_points=10)
+        assert m.diameter == float(pdist(m.mesh.vertices).max())
+    cloud = np.random.default_rng(0).random((2_000_000, 3))  # all pairs: 16 TB
+    cloud[:2] = [[0, 0, 0], [1, 1, 1]]
+    tracemalloc.start()
+    try:
+        assert _diameter(cloud, "cloud") == np.sqrt(3)
+        assert tracemalloc.get_traced_memory()[1] < 200e6
+    finally:
+        tracemalloc.stop()
+
+
+@pytest.mark.parametrize("vertices, words", [
+    ([[0, 0, 0], [50, 0, 0], [0, 50, 0]], "flat (all vertices in one plane)"),
+    ([[0, 0, 0], [50, 0, 0], [0, 50, np.nan]], "'vertex 2' = [0.0, 50.0, nan]"),
+])
+def test_a_mesh_without_volume_or_with_nan_vertices_is_refused(tmp_path, vertices, words):
+    path = tmp_path / "bad.stl"
+    trimesh.Trimesh(vertices, [[0, 1, 2]], process=False).export(path)
+    with pytest.raises(UsageError, match=re.escape(words)):
+        load_object(path, units="mm")
