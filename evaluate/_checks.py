@@ -36,6 +36,19 @@ def _rotation_defect(R):
     return np.abs(gram - np.eye(3)).max(axis=(-2, -1)), np.linalg.det(R)
 
 
+def rigid_ok(T):
+    """Which of the (n, 4, 4) ``T`` are finite rigid motions (rotation block, last row 0 0 0 1): (n,) bool.
+
+    The test :func:`rigid` applies, without raising: scoring uses it to set aside a bad hypothesis.
+    """
+    T = np.asarray(T, dtype=np.float64).reshape(-1, 4, 4)
+    ok = np.isfinite(T).all(axis=(1, 2))
+    R = np.where(ok[:, None, None], T[:, :3, :3], np.eye(3))
+    defect, det = _rotation_defect(R)
+    last = np.abs(T[:, 3] - [0.0, 0.0, 0.0, 1.0]).max(axis=1) <= ROTATION_ATOL
+    return ok & (defect <= ROTATION_ATOL) & (np.abs(det - 1.0) <= ROTATION_ATOL) & last
+
+
 def rotations(R, name, batch=False):
     """Validate one (3, 3) rotation or, with ``batch``, an (n, 3, 3) stack."""
     R = finite(array(R, name), name)

@@ -314,7 +314,7 @@ def summary_table(summary):
     op = summary["operating_point"]
     head = ("| estimator | part | top-1 recall | total recall, Hungarian | total recall, greedy "
             "| total Hungarian, all instances | total greedy, all instances | AR_MSSD | median te mm "
-            "| median re ° | s/scene | misses | scenes ok/err/timeout |\n" + "|---" * 13 + "|")
+            "| median re ° | s/scene | misses | invalid | scenes ok/err/timeout |\n" + "|---" * 14 + "|")
     rows, nan = [], float("nan")  # summaries written before the all-instance figures lack them
     for v, s in summary["variants"].items():
         sc = s.get("scenes", {})
@@ -322,7 +322,7 @@ def summary_table(summary):
             rows.append(f"| {v} | {o} | {r['top1']:.3f} | {r['total']:.3f} | {r['total_greedy']:.3f} | "
                         f"{r.get('total_all', nan):.3f} | {r.get('total_greedy_all', nan):.3f} | "
                         f"{r['ar_mssd']:.3f} | {r['median_te']:.1f} | {r['median_re']:.1f} | "
-                        f"{s.get('seconds_per_scene', nan):.2f} | {s.get('misses', {}).get(o, '-')} | "
+                        f"{s.get('seconds_per_scene', nan):.2f} | {s.get('misses', {}).get(o, '-')} | {r.get('invalid', '-')} | "
                         f"{sc.get('ok', '-')}/{sc.get('error', '-')}/{sc.get('timeout', '-')} |")
     counted = "; ".join(f"{o} {r['instances']} of {r.get('instances_all', '?')}"
                         for o, r in next(iter(summary["variants"].values()), {"objects": {}})["objects"].items())
@@ -330,8 +330,16 @@ def summary_table(summary):
             f"Total recall over the instances with visib_fract ≥ {op['min_visib']:g} ({counted}), and over "
             "all instances (the thesis' denominator). Hungarian: the thesis' assignment of poses to "
             "instances (minimum total cost); greedy: BOP's, by decreasing score. Misses: pick-and-remove "
-            "calls that returned no pose (single-pose estimators).\n")
+            "calls that returned no pose (single-pose estimators). Invalid: hypotheses set aside, not scored "
+            "(NaN, not a rotation, or an unreadable results row).\n")
     return "\n".join([head, *rows]) + "\n" + note
+
+
+def invalid_note(summary):
+    """One line counting the invalid hypotheses of a summary per variant, or None when there are none."""
+    counts = {v: sum(r.get("invalid", 0) for r in s["objects"].values()) for v, s in summary["variants"].items()}
+    bad = ", ".join(f"{v} {n}" for v, n in counts.items() if n)
+    return f"invalid hypotheses set aside, not scored (NaN, not a rotation, unreadable row): {bad}" if bad else None
 
 
 def write_summary(out_dir, summary):

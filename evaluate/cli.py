@@ -92,7 +92,7 @@ def _default_data(cfg, quiet):
 
 
 def cmd_run(args):
-    from .bench import dataset_name, load_bench_config, run_benchmark, summary_table, variant_names
+    from .bench import dataset_name, invalid_note, load_bench_config, run_benchmark, summary_table, variant_names
 
     cfg = load_bench_config(args.config)
     if args.resume and args.overwrite:
@@ -115,6 +115,12 @@ def cmd_run(args):
             bar.close()
     print(f"\n{data}: {len(summary['scenes'])} scenes -> {out}/\n")
     print(summary_table(summary))
+    _note(invalid_note(summary))
+
+
+def _note(line):
+    if line:
+        print(f"bench: {line}", file=sys.stderr)
 
 
 def _bars(quiet, unit):
@@ -165,11 +171,13 @@ def cmd_tune(args):
 
 
 def cmd_score(args):
-    from .bench import load_bench_config, score_results, summary_table
+    from .bench import invalid_note, load_bench_config, score_results, summary_table
 
     cfg = load_bench_config(args.config)
     csvs = {path.stem.split("_")[0]: path for path in args.results}  # BOP: METHOD_DATASET-SPLIT.csv
-    print(summary_table(score_results(args.data, csvs, OperatingPoint.from_config(cfg))))
+    summary = score_results(args.data, csvs, OperatingPoint.from_config(cfg))
+    print(summary_table(summary))
+    _note(invalid_note(summary))
 
 
 def cmd_list(args):

@@ -7,7 +7,7 @@ from binsim.camera import first_hits
 from binsim.pinhole import Camera
 
 from .operating_point import OperatingPoint
-from .score import object_tables, scene_records
+from .score import object_tables, scene_records, valid_hypotheses
 
 
 def overlay_masks(scene, hypotheses, objects, op=OperatingPoint()):
@@ -39,9 +39,10 @@ def overlay_masks(scene, hypotheses, objects, op=OperatingPoint()):
     gt_object = np.array(scene.gt_object)
     picked = {True: [], False: []}  # hypothesis indices, by correctness
     missed, duplicates = [], 0
+    valid = valid_hypotheses(hypotheses)
     for rec in scene_records(scene, hypotheses, object_tables(objects, op)):
         name = rec["object"]
-        est = [i for i, hyp in enumerate(hypotheses) if hyp[0] == name]  # scene_records' order
+        est = [i for i, hyp in enumerate(hypotheses) if hyp[0] == name and valid[i]]  # scene_records' order
         gt = np.flatnonzero(gt_object == name)
         ok = (rec["inst_hyp"] >= 0) & (rec["inst_te"] < op.tau_trans) & (rec["inst_re"] < op.tau_rot)
         correct = set(rec["inst_hyp"][ok].tolist())

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from binsim.errors import UsageError
+from binsim.schema import invalid
 from binsim.reader import plain
 from binsim.units import pose_from_bop, pose_to_bop
 
@@ -65,30 +66,52 @@ def write_bop_csv(path, rows):
 def read_bop_csv(path):
     """Read a BOP results CSV.
 
+    A row whose ids can be read but whose pose, score or time cannot (too few fields, not
+    numbers) is kept with NaN in their place: scoring counts it as an invalid hypothesis of
+    its scene (:func:`evaluate.score.valid_hypotheses`) instead of failing the file.
+
     Returns
     -------
     list of dict
         ``scene_id``, ``im_id``, ``obj_id`` int, ``score`` float, ``T`` (4, 4)
         float ``T_camera_object`` in metres, ``time`` float.
+
+    Raises
+    ------
+    UsageError
+        No such file, missing columns, or a row whose ``scene_id``, ``im_id`` or ``obj_id``
+        is not an integer (it cannot be attributed to a scene).
     """
     path = Path(path)
     if not path.exists():
         raise UsageError(f"results file not found: {path}")
     out = []
-    with path.open(newline="") as f:
+    with path.open(newline="", errors="replace") as f:
         reader = csv.DictReader(f)
         missing = set(BOP_FIELDS) - set(reader.fieldnames or [])
         if missing:
             raise UsageError(f"{path}: not a BOP results CSV (missing columns {', '.join(sorted(missing))})")
         for line, row in enumerate(reader, start=2):
+            ids = {}
+            for key in ("scene_id", "im_id", "obj_id"):
+                try:
+                    ids[key] = int(row[key])
+                except (TypeError, ValueError):
+                    raise invalid(key, row[key], "an integer", what="results column",
+                                  where=f"{path}, line {line}") from None
             try:
                 T = pose_from_bop(row["R"].split(), row["t"].split())
-                out.append({"scene_id": int(row["scene_id"]), "im_id": int(row["im_id"]),
-                            "obj_id": int(row["obj_id"]), "score": float(row["score"]), "T": T,
-                            "time": float(row["time"])})
-            except ValueError:
-                raise UsageError(f"{path}, line {line}: bad R (9 numbers), t (3 numbers, mm) or number") from None
+            except (AttributeError, ValueError):  # AttributeError: the row ends before R or t
+                T = np.full((4, 4), np.nan)
+            out.append({**ids, "score": _number(row["score"]), "T": T, "time": _number(row["time"])})
     return out
+
+
+def _number(text):
+    try:
+        return float(text)
+    except (TypeError, ValueError):
+        return float("nan")
 
 
 def read_hypotheses(path, obj_ids, image_index=None):

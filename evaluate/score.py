@@ -5,6 +5,7 @@ import numpy as np
 from binsim.objects import scale_symmetries
 from binsim.units import MM
 
+from ._checks import rigid_ok
 from .recall import (bop_mssd_recall, error_histograms, evaluate_scene, group_by_object, recall_curves,
                      top1_recall, total_recall)
 from .operating_point import OperatingPoint
@@ -31,6 +32,18 @@ def object_tables(objects, op=OperatingPoint()):
             for name, o in objects.items()}
 
 
+def valid_hypotheses(hypotheses):
+    """Which hypotheses can be scored: a finite rigid pose and a finite score, (h,) bool.
+
+    Others (NaN, a scaled or reflected rotation, an unreadable CSV row) are set aside by
+    :func:`scene_records` and counted as ``invalid``, never fatal.
+    """
+    if not hypotheses:
+        return np.zeros(0, bool)
+    T = np.array([np.asarray(h[1], dtype=np.float64).reshape(4, 4) for h in hypotheses])
+    return rigid_ok(T) & np.isfinite(np.array([h[2] for h in hypotheses], dtype=np.float64))
+
+
 def scene_records(scene, hypotheses, tables):
     """Records of one scene, one per object present in it or estimated.
 
@@ -45,20 +58,23 @@ def scene_records(scene, hypotheses, tables):
     Returns
     -------
     list of dict
-        :func:`evaluate.recall.evaluate_scene` records.
+        :func:`evaluate.recall.evaluate_scene` records of the valid hypotheses
+        (:func:`valid_hypotheses`), each with ``invalid``: the object's hypotheses set aside.
     """
     names = sorted(set(scene.gt_object) | {h[0] for h in hypotheses})
+    valid = valid_hypotheses(hypotheses)
     out = []
     for name in names:
         tab = tables[name]
         gt = [k for k, g in enumerate(scene.gt_object) if g == name]
         T_gt = scene.gt_T_camera_object[gt].reshape(-1, 4, 4)
-        est = [h for h in hypotheses if h[0] == name]
+        est = [h for h, ok in zip(hypotheses, valid) if h[0] == name and ok]
         T_est = np.array([h[1] for h in est], dtype=np.float64).reshape(-1, 4, 4)
         rec = evaluate_scene(T_est[:, :3, :3], T_est[:, :3, 3] * MM, np.array([h[2] for h in est]),
                              T_gt[:, :3, :3], T_gt[:, :3, 3] * MM, scene.visib_fract[gt],
                              tab["pts"], tab["syms"], tab["diameter"], object_name=name)
         rec["scene"] = scene.index
+        rec["invalid"] = sum(1 for h, ok in zip(hypotheses, valid) if h[0] == name and not ok)
         out.append(rec)
     return out
 
@@ -77,11 +93,11 @@ def summarize(records, op=OperatingPoint()):
     dict
         ``{object: {"top1", "total", "total_greedy", "total_all", "total_greedy_all", "ar_mssd",
         "instances", "instances_all", "median_te", "median_re", "curves": {...},
-        "errors": {"total": {"te", "re"}, "top1": {...}}}}``: ``total`` (Hungarian, the thesis)
+        "errors": {"total": {"te", "re"}, "top1": {...}}, "invalid"}}``: ``total`` (Hungarian, the thesis)
         and ``total_greedy`` (BOP's score-ranked greedy) over the ``instances`` with
         visib_fract >= ``op.min_visib``, the ``_all`` ones over every instance (the thesis'
         denominator, its table 3.1 totals); ``errors`` are the histogram arrays (te < 100 mm,
-        re < 45°).
+        re < 45°); ``invalid`` counts the hypotheses set aside (:func:`valid_hypotheses`).
     """
     out, every = {}, op.all_instances()
     for name, recs in group_by_object(records).items():
@@ -101,5 +117,6 @@ def summarize(records, op=OperatingPoint()):
             "median_re": float(np.nanmedian(re)) if np.isfinite(re).any() else float("nan"),
             "curves": {kind: recall_curves(recs, kind, op) for kind in ("total", "top1")},
             "errors": {kind: error_histograms(recs, kind, op) for kind in ("total", "top1")},
+            "invalid": sum(r.get("invalid", 0) for r in recs),
         }
     return out

@@ -326,3 +326,33 @@ def test_a_killed_bench_run_leaves_no_worker_behind(tiny_data, tmp_path):
     for w in alive:  # clean up before failing: these are this test's own processes
         os.kill(w, signal.SIGKILL)
     assert alive == []
+
+
+# 10. An invalid hypothesis costs only itself: counted per variant and object, never fatal.
+
+def test_invalid_poses_from_an_estimator_are_counted_not_fatal_also_on_resume(tiny_data, tmp_path, capsys, plugins):
+    for extra in ([], ["--resume"]):
+        assert bench_main(_bench("bad-poses", tiny_data, tmp_path, *extra)) == 0
+        err = capsys.readouterr().err.strip().splitlines()
+        assert err == ["bench: invalid hypotheses set aside, not scored (NaN, not a rotation, unreadable row): "
+                       "bad-poses 2"]
+        summary = json.loads((tmp_path / "summary.json").read_text())
+        assert summary["variants"]["bad-poses"]["objects"]["conrod"]["invalid"] == 2
+        header, _, row = (tmp_path / "summary.md").read_text().splitlines()[:3]
+        assert row.split("|")[header.split("|").index(" invalid ")].strip() == "2"
+
+
+def test_bench_score_counts_bad_csv_rows_and_scores_the_rest(tiny_data, tmp_path, capsys):
+    rows = ["scene_id,im_id,obj_id,score,R,t,time",
+            "0,0,1,1.0,1 0 0 0 1 0 0 0 1,0 0 500,0.1",     # valid
+            "0,0,1,0.9,nan 0 0 0 1 0 0 0 1,0 0 500,0.1",   # NaN
+            "1,0,1,0.9,2 0 0 0 1 0 0 0 1,0 0 500,0.1",     # not orthonormal
+            "1,0,1,0.9,1 0 0 0 1 0 0 0 -1,0 0 500,0.1",    # a reflection
+            "2,0,1,0.9",                                   # too few fields
+            "2,0,1,high,1 0 0 0 1 0 0 0 1,0 0 500,0.1"]    # score not a number
+    csv = tmp_path / "mix_conrod-test.csv"
+    csv.write_text("\n".join(rows) + "\n")
+    assert bench_main(["score", str(csv), "--data", str(tiny_data)]) == 0
+    out, err = capsys.readouterr()
+    assert err.strip() == "bench: invalid hypotheses set aside, not scored (NaN, not a rotation, unreadable row): mix 5"
+    assert "| mix | conrod |" in out and "Traceback" not in err

@@ -64,3 +64,13 @@ class FitFailing(Faulty):
 
     def fit(self, model):
         raise RuntimeError("fit exploded")
+
+
+class BadPoses(Faulty):
+    """On the bad scene, adds a NaN pose and a reflection to its one good pose (invalid hypotheses)."""
+
+    def estimate(self, scene):
+        good = super().estimate(scene) if scene.index != self.bad_scene else [Hypothesis(np.eye(4), 1.0)]
+        if scene.index != self.bad_scene:
+            return good
+        return good + [Hypothesis(np.full((4, 4), np.nan), 0.9), Hypothesis(np.diag([1.0, 1.0, -1.0, 1.0]), 0.8)]
