@@ -1,16 +1,15 @@
 """The ``binsim`` command: list parts, build the built-in CAD, generate datasets."""
 
-import argparse
 import logging
 import sys
 from pathlib import Path
 
-from .errors import UsageError, dispatch
+from .errors import Parser, UsageError, dispatch
 from . import parallel
 
 
 def _parser():
-    p = argparse.ArgumentParser(prog="binsim", description="Synthetic bin-picking scenes with exact 6D ground truth.")
+    p = Parser(prog="binsim", description="Synthetic bin-picking scenes with exact 6D ground truth.")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
     g = sub.add_parser("generate", help="drop parts into a bin, shoot them, write an HDF5 dataset",

@@ -16,7 +16,7 @@ DEFAULT_SCENE = CONFIG_DIR / "scene" / "default.yaml"
 _LENGTH = Number(min=0, min_open=True, noun="a length", unit="m")
 # Field -> allowed numbers (each entry of a vector). Other numeric fields only need the default's type.
 _RULES = {
-    "seed": Number(min=0, integer=True),
+    "seed": Number(min=0, max=2**63 - 1, integer=True),  # stored as an int64 attribute
     "bin.inner": _LENGTH,
     "bin.wall": _LENGTH,
     "bin.friction": Number(min=0),
@@ -55,8 +55,10 @@ def parse_set(items):
             raise UsageError(f"--set {item!r}: value {text!r} is not valid YAML") from None
         node = out
         *parents, leaf = key.split(".")
-        for p in parents:
+        for i, p in enumerate(parents):
             node = node.setdefault(p, {})
+            if not isinstance(node, dict):  # e.g. sensor.effects.range_noise=false, then its .sigma
+                raise invalid(".".join(parents[:i + 1]), node, f"a mapping to set '{key}' in")
         node[leaf] = value
     return out
 

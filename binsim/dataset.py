@@ -206,6 +206,8 @@ class DatasetWriter:
 
     def __init__(self, path, config, models, n_scenes, resume=False, overwrite=False):
         self.path = Path(path)
+        if self.path.is_dir():  # also '' (the current directory): no name to put .parts and .lock beside
+            raise UsageError(f"dataset path '{path}' is a directory: must be a file path, e.g. datasets/part.h5")
         self.parts = self.path.with_name(self.path.name + ".parts")
         self.lock = self.path.with_name(self.path.name + ".lock")
         self.config, self.n_scenes = config, n_scenes
@@ -404,6 +406,11 @@ class Dataset(Reader):
                     else f"unexpected scene group(s) {', '.join(extra[:5])}")
             raise UsageError(f"{self.path}: {what} (/scenes must hold 000000..{n - 1:06d}, n_scenes = {n}); "
                              "the file is damaged")
+        for name in expected:  # the poses only: small arrays; NaN would reach scores and BOP files
+            for key in ("T_world_camera", "gt_T_camera_object", "gt_T_world_object"):
+                if not np.isfinite(self._f["scenes"][name][key][()]).all():
+                    self._f.close()
+                    raise UsageError(f"{self.path}: scene {name}: {key} is not finite; the file is damaged")
         return expected
 
     def __len__(self):

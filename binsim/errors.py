@@ -1,4 +1,6 @@
-"""The one exception type that CLIs turn into a one-line message and exit code 2."""
+"""The one exception type that CLIs turn into a one-line message and exit code 2, and their parser."""
+
+import argparse
 
 
 class UsageError(ValueError):
@@ -8,6 +10,13 @@ class UsageError(ValueError):
     """
 
 
+class Parser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose errors (a bad flag or flag value) are one line too, with exit code 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def dispatch(prog, parser, commands, argv=None):
     """Parse ``argv`` and run the chosen sub-command; bad input ends as one line and exit code 2.
 
@@ -15,7 +24,7 @@ def dispatch(prog, parser, commands, argv=None):
     ----------
     prog : str
         Name shown in messages.
-    parser : argparse.ArgumentParser
+    parser : Parser
         With sub-parsers storing their name in ``command``.
     commands : dict
         Sub-command name -> function of the parsed arguments.
@@ -28,7 +37,10 @@ def dispatch(prog, parser, commands, argv=None):
     """
     import sys
 
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:  # --help, or a flag error already printed: the code, also for main(argv)
+        return e.code
     if args.command is None:
         parser.print_help()
         return 0

@@ -8,6 +8,7 @@ its item alone (binsim seeds each scene from (dataset seed, index)).
 """
 
 import contextlib
+import importlib.util
 import logging
 import multiprocessing
 import multiprocessing.connection
@@ -43,6 +44,10 @@ def check_executor(executor, workers, address=None):
         raise UsageError(f"--workers {workers}: must be >= 1")
     if address and executor != "ray":
         raise UsageError(f"--address {address!r}: only used with --executor ray")
+    if str(address or "").startswith("ray://") and importlib.util.find_spec("grpc") is None:
+        # Ray itself would fail only when connecting, with a ValueError and a traceback.
+        raise UsageError(f"--address {address!r}: a ray:// address needs the Ray Client extra: "
+                         "pip install 'ray[client]'")
 
 
 def import_ray():

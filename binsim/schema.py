@@ -21,13 +21,28 @@ import yaml
 from .errors import UsageError
 
 
+# Config files are hand-written and a few kB; the YAML parser needs minutes for tens of MB.
+MAX_YAML_BYTES = 1 << 20
+
+
 def load_yaml(path):
-    """Read a YAML mapping, with a one-line error when the file is missing or malformed."""
+    """Read a YAML mapping, with a one-line error when the file is missing, too large, not text or malformed.
+
+    Files over :data:`MAX_YAML_BYTES` (1 MiB) are refused before they are parsed.
+    """
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
+        size = path.stat().st_size
+        if size > MAX_YAML_BYTES:
+            raise UsageError(f"config file {path} is {size / 2**20:.1f} MiB: must be at most "
+                             f"{MAX_YAML_BYTES >> 20} MiB of YAML")
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise UsageError(f"config file not found: {path}") from None
+    except IsADirectoryError:
+        raise UsageError(f"config file {path} is a directory: must be a YAML file") from None
+    except UnicodeDecodeError as e:
+        raise UsageError(f"config file {path} is not text (byte {e.start} is not UTF-8): must be a YAML file") from None
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         where = f" (line {mark.line + 1})" if mark else ""

@@ -22,9 +22,9 @@ _VERSIONS = ("binsim", "numpy", "scipy", "open3d", "opencv-contrib-python-headle
 
 
 # Bench config field -> allowed numbers; the operating point's fields are checked by its own rules.
-_BENCH_RULES = {
+BENCH_RULES = {
     "workers": Number(min=1, integer=True, null="all CPUs"),
-    "timeout": Number(min=0, min_open=True, unit="s"),
+    "timeout": Number(min=0, min_open=True, unit="s"),  # also checks --timeout
     **operating_point.RULES,
 }
 
@@ -36,7 +36,7 @@ def load_bench_config(path=None):
         user = load_yaml(path)
         check_keys(user, cfg, what="bench config field", where=path)
         cfg.update(user)
-    for key, rule in _BENCH_RULES.items():
+    for key, rule in BENCH_RULES.items():
         cfg[key] = rule.check(cfg[key], key, what="bench config field")
     return cfg
 
@@ -173,6 +173,10 @@ def run_benchmark(names, data_path, out_dir, scenes=None, workers=1, timeout=Non
         objects, n = dict(data.objects), len(data)
         ids, images = results.dataset_ids(data)
     indices = parse_scenes(scenes, n)
+    # Parameter files are read and every variant made here, so bad parameters fail before the run folder exists.
+    jobs = {base: make_job(base, data_path, objects, with_icp, params_files.get(base)) for base in bases}
+    made = {v: {o: est_mod.make(v, **est_mod.estimator_params(v, o, params_files.get(est_mod.parse_name(v)[0])))
+                .get_params() for o in objects} for v in variants}
     if out_dir.exists() and any(out_dir.glob("*.progress.jsonl")) and not (resume or overwrite):
         raise UsageError(f"{out_dir} holds an earlier run; pass --resume to finish it or --overwrite")
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -182,8 +186,7 @@ def run_benchmark(names, data_path, out_dir, scenes=None, workers=1, timeout=Non
     sha = dataset_sha256(data_path)
     run_meta = {}
     with parallel.session(executor, workers, address):
-        for base in bases:
-            job = make_job(base, data_path, objects, with_icp, params_files.get(base))
+        for base, job in jobs.items():
             meta_path = out_dir / f"{base}.job.json"
             if meta_path.exists() and resume:
                 old = json.loads(meta_path.read_text())
@@ -210,9 +213,8 @@ def run_benchmark(names, data_path, out_dir, scenes=None, workers=1, timeout=Non
                      "T": np.array(T), "time": found[i][tkey]} for i in indices for o, T, s in found[i][key]]
             results.write_bop_csv(csv, rows)
             params_file = params_files.get(base)
-            params = {o: est_mod.make(v, **est_mod.estimator_params(v, o, params_file)).get_params() for o in objects}
             results.write_json(csv.with_suffix(".json"), {
-                "estimator": v, "params": params, "params_file": None if params_file is None else str(params_file),
+                "estimator": v, "params": made[v], "params_file": None if params_file is None else str(params_file),
                 "dataset": str(data_path), "dataset_sha256": sha,
                 "obj_ids": ids, "image_ids": {i: images[i] for i in indices}, "versions": vers,
                 "fit_time": run_meta[base]["fit_time"],

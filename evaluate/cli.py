@@ -1,16 +1,15 @@
 """The ``bench`` command: run pose estimators on binsim datasets and score them."""
 
-import argparse
 import sys
 from pathlib import Path
 
-from binsim.errors import UsageError, dispatch
+from binsim.errors import Parser, UsageError, dispatch
 from binsim import parallel
 from .operating_point import OperatingPoint
 
 
 def _parser():
-    p = argparse.ArgumentParser(prog="bench", description="Benchmark 6D pose estimators on binsim datasets.")
+    p = Parser(prog="bench", description="Benchmark 6D pose estimators on binsim datasets.")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
     r = sub.add_parser("run", help="run estimators on a dataset, write BOP results and a recall summary",
@@ -105,7 +104,7 @@ def cmd_run(args):
     workers = args.workers or cfg["workers"] or parallel.available_cpus()
     progress, bars = _bars(args.quiet, "scene")
     try:
-        summary = run_benchmark(names, data, out, args.scenes, workers, args.timeout or cfg["timeout"],
+        summary = run_benchmark(names, data, out, args.scenes, workers, _timeout(args, cfg),
                                 resume=args.resume, overwrite=args.overwrite,
                                 with_icp=cfg["icp"] and not args.no_icp, progress=progress,
                                 executor=args.executor, address=args.address, params_files=args.params,
@@ -121,6 +120,15 @@ def cmd_run(args):
 def _note(line):
     if line:
         print(f"bench: {line}", file=sys.stderr)
+
+
+def _timeout(args, cfg):
+    """``--timeout``, checked like the bench config's field, else the config's."""
+    from .bench import BENCH_RULES
+
+    if args.timeout is None:
+        return cfg["timeout"]
+    return BENCH_RULES["timeout"].check(args.timeout, "--timeout", what="flag")
 
 
 def _bars(quiet, unit):
@@ -157,7 +165,7 @@ def cmd_tune(args):
     t0 = time.monotonic()
     try:
         summary = run_tune(args.estimator, args.data, out, args.part, args.scenes, args.grid, args.objective,
-                           workers, args.timeout or cfg["timeout"], resume=args.resume, overwrite=args.overwrite,
+                           workers, _timeout(args, cfg), resume=args.resume, overwrite=args.overwrite,
                            progress=progress, executor=args.executor, address=args.address,
                            op=OperatingPoint.from_config(cfg))
     finally:

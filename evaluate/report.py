@@ -220,10 +220,10 @@ def make_report(run_dirs, out_dir=None, scenes=None, formats=("png",)):
     if not run_dirs:
         raise UsageError("no run folder given")
     formats = _format_list(formats)
+    wanted = None if scenes is None else _scene_list(scenes)
     names = [Path(d).resolve().name for d in run_dirs]
     runs = [load_run(d, n if names.count(n) == 1 else f"{n}-{i + 1}")
             for i, (d, n) in enumerate(zip(run_dirs, names))]
-    wanted = None if scenes is None else _scene_list(scenes)
     chosen = {r.label: default_scenes(r) if wanted is None else wanted for r in runs}
     for r in runs:
         check_scenes(r, chosen[r.label])

@@ -221,6 +221,12 @@ def run_tune(estimator, data_path, out_dir, part=None, scenes=None, grid_path=No
     elif part not in names:
         raise UsageError(f"--part {part!r}: not in the dataset; its parts: {', '.join(names)}")
     indices = parse_scenes(scenes if scenes is not None else f"0:{min(TUNE_SCENES, n)}", n)
+    # Every stage's parameters fail here, before the output folder is made (later stages start
+    # from earlier stages' best values, which are grid values checked here too).
+    for stage in grid["stages"]:
+        for v in stage["variants"]:
+            for params in grid_points(est_mod.estimator_params(v, part), stage_grid(stage, part)):
+                est_mod.make(v, **params)
 
     out_dir = Path(out_dir)
     meta_path, progress_path = out_dir / "tune.json", out_dir / "progress.jsonl"
@@ -247,7 +253,6 @@ def run_tune(estimator, data_path, out_dir, part=None, scenes=None, grid_path=No
             for v in stage["variants"]:
                 start = {**est_mod.estimator_params(v, part), **tuned.get(base, {}), **tuned.get(v, {})}
                 for params in grid_points(start, g):
-                    est_mod.make(v, **params)  # unknown parameters fail here, in one line
                     pid = point_id(v, params)
                     jobs[pid] = {"data": str(data_path), "estimator": v, "params": {part: params}, "with_icp": False}
                     rows.append({"stage": stage["name"], "variant": v, "point": pid, "params": params,
