@@ -161,8 +161,10 @@ class _RayWorker:
 
         self.actor = ray.remote(num_cpus=1, max_restarts=0)(_Server).remote(jobs)
         self.pending = self.actor.ready.remote()
-        # An actor fits in its constructor: its fit is timed from the start.
-        self.task, self.started, self.ready, self.fit_time = None, time.monotonic(), False, None
+        # An actor fits in its constructor and cannot say when the fit starts: from its creation on, the
+        # time would include Ray's scheduling, the process start and the imports (tens of seconds on a
+        # busy machine), so under Ray the fit is not timed; estimates are.
+        self.task, self.started, self.ready, self.fit_time = None, None, False, None
 
     @staticmethod
     def wait(workers, timeout):
