@@ -1,6 +1,6 @@
 """The operating point of scoring: when a pose is correct, which instances count, how finely symmetries are sampled."""
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 
 from binsim.schema import Number
 
@@ -57,4 +57,4 @@ class OperatingPoint:
 
     def all_instances(self):
         """The same point counting every instance (``min_visib`` 0, the thesis' denominator)."""
-        return OperatingPoint(self.tau_trans, self.tau_rot, 0.0, self.max_sym_disc_step)
+        return replace(self, min_visib=0.0)
