@@ -14,7 +14,9 @@ from binsim.paths import CONFIG_DIR
 from . import estimators as est_mod
 from . import operating_point, results, runner
 from .operating_point import OperatingPoint
+from .recall import bop19_scores
 from .score import object_tables, scene_records, summarize
+from .vsd import VSD_DELTA
 
 DEFAULT_BENCH = CONFIG_DIR / "bench" / "default.yaml"
 _VERSIONS = ("binsim", "numpy", "scipy", "open3d", "opencv-contrib-python-headless", "h5py")
@@ -237,7 +239,7 @@ def run_benchmark(names, data_path, out_dir, scenes=None, workers=1, timeout=Non
     return summary
 
 
-def score_results(data_path, csvs, op=OperatingPoint(), scenes=None, workers=1, executor="local"):
+def score_results(data_path, csvs, op=OperatingPoint(), scenes=None, workers=1, executor="local", progress=None):
     """Score BOP results CSVs against a dataset: how ``bench run`` and ``bench score`` both score.
 
     Parameters
@@ -249,7 +251,7 @@ def score_results(data_path, csvs, op=OperatingPoint(), scenes=None, workers=1, 
     op : OperatingPoint
     scenes : list of int or None
         Scene indices scored (default all); a scene without rows has no estimates.
-    workers, executor
+    workers, executor, progress
         See :func:`score_variants`.
 
     Returns
@@ -266,7 +268,7 @@ def score_results(data_path, csvs, op=OperatingPoint(), scenes=None, workers=1, 
     for v, path in csvs.items():
         hyps = results.read_hypotheses(path, ids, index)
         per_variant[v] = {i: hyps.get(i, []) for i in scenes}
-    return score_variants(data_path, per_variant, op, workers, executor)
+    return score_variants(data_path, per_variant, op, workers, executor, progress)
 
 
 def _score_chunk(job, chunk):
@@ -274,11 +276,15 @@ def _score_chunk(job, chunk):
     data_path, per_variant, op = job
     with ds_mod.open(data_path) as data:
         tables = object_tables(data.objects, op)
-        return {i: {v: scene_records(data[i], hyps.get(i, []), tables) for v, hyps in per_variant.items()}
+        return {i: {v: scene_records(data[i], hyps.get(i, []), tables, op) for v, hyps in per_variant.items()}
                 for i in chunk}
 
 
-def score_variants(data_path, per_variant, op=OperatingPoint(), workers=1, executor="local"):
+# Scenes per scoring task at most: tasks report progress, and each rebuilds the object tables (milliseconds).
+_CHUNK_SCENES = 5
+
+
+def score_variants(data_path, per_variant, op=OperatingPoint(), workers=1, executor="local", progress=None):
     """Score estimates of several variants against a dataset, loading each scene once.
 
     Parameters
@@ -290,23 +296,29 @@ def score_variants(data_path, per_variant, op=OperatingPoint(), workers=1, execu
         Parallel scoring tasks (chunks of scenes).
     executor : {"local", "ray"}
         See :func:`binsim.parallel.imap_unordered`.
+    progress : callable or None
+        ``progress(n, total)`` after each task, ``n`` the scenes it scored, ``total`` all scenes.
 
     Returns
     -------
     dict
-        ``{"operating_point": ..., "variants": {variant: {"objects": summarize(...)}}}``.
+        ``{"operating_point": ..., "variants": {variant: {"objects": summarize(...), "bop19": ...}}}``,
+        ``bop19`` the BOP 2019 scores over all objects (:func:`evaluate.recall.bop19_scores`), as
+        bop_toolkit pools them.
     """
     indices = sorted(set().union(*[set(h) for h in per_variant.values()])) if per_variant else []
-    # A few chunks per worker balance uneven scenes; each chunk opens the dataset and builds the
-    # object tables once, so one worker takes them all in one chunk.
-    n_chunks = 1 if workers == 1 else 4 * workers
+    # At least a few chunks per worker balance uneven scenes.
+    n_chunks = max(4 * workers if workers > 1 else 1, -(-len(indices) // _CHUNK_SCENES))
     chunks = [list(c) for c in np.array_split(indices, max(1, min(len(indices), n_chunks))) if len(c)]
     by_scene = {}
-    for _, part in parallel.imap_unordered(_score_chunk, (data_path, per_variant, op), chunks, workers, executor):
+    for chunk, part in parallel.imap_unordered(_score_chunk, (data_path, per_variant, op), chunks, workers,
+                                               executor):
         by_scene.update(part)
+        if progress:
+            progress(len(chunk), len(indices))
     records = {v: [r for i in indices for r in by_scene[i][v]] for v in per_variant}
     return {"operating_point": op.as_dict(),
-            "variants": {v: {"objects": summarize(recs, op)}
+            "variants": {v: {"objects": summarize(recs, op), "bop19": bop19_scores(recs, op)}
                          for v, recs in records.items()}}
 
 
@@ -314,8 +326,9 @@ def summary_table(summary):
     """The summary as a Markdown table: one row per variant and object, both assignments and denominators."""
     op = summary["operating_point"]
     head = ("| estimator | part | top-1 recall | total recall, Hungarian | total recall, greedy "
-            "| total Hungarian, all instances | total greedy, all instances | AR_MSSD | median te mm "
-            "| median re ° | s/scene | misses | picks correct | invalid | scenes ok/err/timeout |\n" + "|---" * 15 + "|")
+            "| total Hungarian, all instances | total greedy, all instances | AR_MSSD | AR_MSPD | AR_VSD | AR "
+            "| median te mm | median re ° | s/scene | misses | picks correct | invalid | scenes ok/err/timeout |\n"
+            + "|---" * 18 + "|")
     rows, nan = [], float("nan")  # summaries written before the all-instance figures lack them
     for v, s in summary["variants"].items():
         sc = s.get("scenes", {})
@@ -324,7 +337,8 @@ def summary_table(summary):
             picks = f"{r['precision']:.3f}" if "misses" in s and "precision" in r else "-"
             rows.append(f"| {v} | {o} | {r['top1']:.3f} | {r['total']:.3f} | {r['total_greedy']:.3f} | "
                         f"{r.get('total_all', nan):.3f} | {r.get('total_greedy_all', nan):.3f} | "
-                        f"{r['ar_mssd']:.3f} | {r['median_te']:.1f} | {r['median_re']:.1f} | "
+                        f"{r['ar_mssd']:.3f} | {r.get('ar_mspd', nan):.3f} | {r.get('ar_vsd', nan):.3f} | "
+                        f"{r.get('ar', nan):.3f} | {r['median_te']:.1f} | {r['median_re']:.1f} | "
                         f"{s.get('seconds_per_scene', nan):.2f} | {s.get('misses', {}).get(o, '-')} | {picks} | "
                         f"{r.get('invalid', '-')} | "
                         f"{sc.get('ok', '-')}/{sc.get('error', '-')}/{sc.get('timeout', '-')} |")
@@ -336,7 +350,13 @@ def summary_table(summary):
             "instances (minimum total cost); greedy: BOP's, by decreasing score. Misses: pick-and-remove "
             "calls that returned no pose (single-pose estimators); picks correct: the share of their poses "
             "that are correct for the instance assigned. Invalid: hypotheses set aside, not scored "
-            "(NaN, not a rotation, or an unreadable results row).\n")
+            "(NaN, not a rotation, or an unreadable results row). AR_*: BOP 2019's average recalls "
+            f"(bop_toolkit's eval_bop19_pose: MSSD and MSPD on the mesh vertices, VSD with delta {VSD_DELTA:g} mm), "
+            "AR their mean.\n")
+    pooled = [f"{v} AR {s['bop19']['ar']:.3f} (VSD {s['bop19']['ar_vsd']:.3f}, MSSD {s['bop19']['ar_mssd']:.3f}, "
+              f"MSPD {s['bop19']['ar_mspd']:.3f})" for v, s in summary["variants"].items() if "bop19" in s]
+    if pooled and len(next(iter(summary["variants"].values()))["objects"]) > 1:
+        note += "BOP 2019 over all parts, as bop_toolkit pools them: " + "; ".join(pooled) + ".\n"
     return "\n".join([head, *rows]) + "\n" + note
 
 

@@ -244,6 +244,38 @@ def _sym_max_dist(pts, R_est, t_est, R_gt, t_gt, syms, pair, sym):
     return out
 
 
+def _min_over_symmetries(bound, exact, max_error):
+    """Minimum over symmetries of an error known from below, computed exactly only where it can matter.
+
+    Parameters
+    ----------
+    bound : (p, S) float
+        Lower bound of the error of each pair under each symmetry.
+    exact : callable
+        ``exact(pair, sym)`` -> (n,) float: the error of pair ``pair[i]`` under symmetry ``sym[i]``.
+    max_error : float
+        Values at or above it are not needed.
+
+    Returns
+    -------
+    (p,) float
+        ``min_S error``, or inf where that is >= ``max_error``.
+    """
+    # The exact value at each pair's most promising symmetry, then at every symmetry whose
+    # bound is below both that value and max_error.
+    rows = np.arange(len(bound))
+    first = np.argmin(bound, axis=1)
+    best = np.full(len(bound), np.inf)
+    live = bound[rows, first] < max_error
+    best[live] = exact(rows[live], first[live])
+    cand = bound < np.minimum(best, max_error)[:, None]
+    cand[rows, first] = False
+    pi, si = np.nonzero(cand)
+    if pi.size:
+        np.minimum.at(best, pi, exact(pi, si))
+    return np.where(best < max_error, best, np.inf)
+
+
 def mssd_batch(R_est, t_est, R_gt, t_gt, pts, syms, max_error=np.inf):
     """Maximum Symmetry-aware Surface Distance of many pose pairs at once.
 
@@ -310,19 +342,8 @@ def mssd_batch(R_est, t_est, R_gt, t_gt, pts, syms, max_error=np.inf):
               - 2.0 * (u.transpose(1, 0, 2) @ sym_anchors.transpose(1, 2, 0)))  # (A, p, S)
         margin = 1e-9 * (sq_scale + np.max(np.einsum("paj,paj->p", u, u)))
         bound = sv[pairs, 2, None] * np.sqrt(np.maximum(np.max(sq, axis=0) - margin, 0.0))  # (p, S)
-        # Exact value at each pair's most promising symmetry, then at every symmetry
-        # whose bound is below both that value and max_error.
-        first = np.argmin(bound, axis=1)
-        rows = np.arange(len(pairs))
-        best = np.full(len(pairs), np.inf)
-        live = bound[rows, first] < max_error
-        best[live] = _sym_max_dist(hull, R_est, t_est, R_gt, t_gt, syms, pairs[live], first[live])
-        cand = bound < np.minimum(best, max_error)[:, None]
-        cand[rows, first] = False
-        pi, si = np.nonzero(cand)
-        if pi.size:
-            np.minimum.at(best, pi, _sym_max_dist(hull, R_est, t_est, R_gt, t_gt, syms, pairs[pi], si))
-        out[pairs] = np.where(best < max_error, best, np.inf)
+        out[pairs] = _min_over_symmetries(
+            bound, lambda p, s: _sym_max_dist(hull, R_est, t_est, R_gt, t_gt, syms, pairs[p], s), max_error)
     return out
 
 
@@ -351,6 +372,77 @@ def mssd(R_est, t_est, R_gt, t_gt, pts, syms):
     return float(mssd_batch(R_est[None], t_est[None], R_gt[None], t_gt[None], pts, syms)[0])
 
 
+def _project(pts, K, R, t):
+    """(..., n, 2) pixels of (n, 3) ``pts`` posed by (..., 3, 3) ``R`` and (..., 3) ``t``, projected by ``K``."""
+    x = _transform(pts, K @ R, t @ K.T)
+    return x[..., :2] / x[..., 2:]
+
+
+def _sym_max_proj_dist(pts, K, R_est, t_est, R_gt, t_gt, syms, pair, sym):
+    """MSPD's inner term for pair ``pair[i]`` under symmetry ``sym[i]``, as bop_toolkit; (n,) px."""
+    out = np.empty(len(pair))
+    step = max(1, _CHUNK // len(pts))
+    for a in range(0, len(pair), step):
+        p, s = pair[a:a + step], sym[a:a + step]
+        R_sym = R_gt[p] @ syms[s, :3, :3]
+        t_sym = np.einsum("nij,nj->ni", R_gt[p], syms[s, :3, 3]) + t_gt[p]
+        diff = _project(pts, K, R_est[p], t_est[p]) - _project(pts, K, R_sym, t_sym)
+        out[a:a + step] = np.max(_norm(diff), axis=1)
+    return out
+
+
+def mspd_batch(R_est, t_est, R_gt, t_gt, K, pts, syms, max_error=np.inf):
+    """Maximum Symmetry-aware Projection Distance of many pose pairs at once.
+
+    Exact (the bop_toolkit value, to rounding): the projection distance is not convex in
+    the point, so every point counts, but a few spread-out anchor points bound it from
+    below for every symmetry and only symmetries whose bound beats the best exact value
+    found so far are evaluated on all points.
+
+    Parameters
+    ----------
+    R_est, R_gt : (n, 3, 3) float
+        Rotations of the n pairs (model to camera).
+    t_est, t_gt : (n, 3) or (n, 3, 1) float
+        Translations of the n pairs, same unit as ``pts``.
+    K : (3, 3) float
+        Camera matrix [px].
+    pts : (m, 3) float
+        Model points (in front of the camera in both poses), e.g. the mesh vertices.
+    syms : (S, 4, 4) float
+        Symmetry transforms.
+    max_error : float
+        Errors at or above this value [px] are returned as ``inf`` without being computed
+        exactly. Default: no limit.
+
+    Returns
+    -------
+    (n,) float
+        ``min_S max_p ||proj(R_est p + t_est) - proj(R_gt (S_R p + S_t) + t_gt)||`` [px], or
+        inf where that is >= ``max_error``.
+    """
+    R_est, t_est, R_gt, t_gt = _pairs(R_est, t_est, R_gt, t_gt)
+    K = _checks.intrinsics(K)
+    pts = _checks.points(pts)
+    syms = _checks.symmetries(syms)
+    max_error = float(_checks.array(max_error, "max_error"))
+    if np.isnan(max_error) or max_error <= 0:
+        raise ValueError(f"max_error must be > 0 (inf for no limit); got {max_error}")
+    out = np.full(len(R_est), np.inf)
+    anchors = pts[_anchor_indices(pts, _N_ANCHORS)]
+    step = max(1, _CHUNK // (len(syms) * len(anchors)))
+    for a in range(0, len(R_est), step):
+        pairs = np.arange(a, min(a + step, len(R_est)))
+        R_sym = R_gt[pairs, None] @ syms[:, :3, :3]  # (p, S, 3, 3)
+        t_sym = np.einsum("pij,sj->psi", R_gt[pairs], syms[:, :3, 3]) + t_gt[pairs, None]
+        # The maximum over the anchors bounds the maximum over all points from below.
+        gap = _project(anchors, K, R_est[pairs], t_est[pairs])[:, None] - _project(anchors, K, R_sym, t_sym)
+        bound = np.max(_norm(gap), axis=2)  # (p, S)
+        out[pairs] = _min_over_symmetries(
+            bound, lambda p, s: _sym_max_proj_dist(pts, K, R_est, t_est, R_gt, t_gt, syms, pairs[p], s), max_error)
+    return out
+
+
 def mspd(R_est, t_est, R_gt, t_gt, K, pts, syms):
     """Maximum Symmetry-aware Projection Distance (MSPD, BOP 2019).
 
@@ -375,21 +467,4 @@ def mspd(R_est, t_est, R_gt, t_gt, K, pts, syms):
     """
     R_est, t_est = _pose(R_est, t_est, "est")
     R_gt, t_gt = _pose(R_gt, t_gt, "gt")
-    K = _checks.intrinsics(K)
-    pts = _checks.points(pts)
-    syms = _checks.symmetries(syms)
-
-    def project(R, t):
-        x = _transform(pts, K @ R, t @ K.T)
-        return x[..., :2] / x[..., 2:]
-
-    proj_est = project(R_est, t_est)
-    R_sym = R_gt @ syms[:, :3, :3]
-    t_sym = syms[:, :3, 3] @ R_gt.T + t_gt
-    best = np.inf
-    step = max(1, _CHUNK // len(pts))
-    for a in range(0, len(syms), step):
-        s = slice(a, a + step)
-        dist = np.linalg.norm(proj_est - project(R_sym[s], t_sym[s]), axis=2)
-        best = min(best, float(dist.max(axis=1).min()))
-    return best
+    return float(mspd_batch(R_est[None], t_est[None], R_gt[None], t_gt[None], K, pts, syms)[0])

@@ -1,4 +1,4 @@
-"""Scoring pose hypotheses per scene, and top-1 recall, total recall, recall curves and BOP MSSD recall over scenes.
+"""Scoring pose hypotheses per scene, and top-1 recall, total recall, recall curves and BOP 2019 average recalls over scenes.
 
 Translation thresholds are in the unit of ``t``; the operating point's (40 mm) and the
 curves' (0-100) assume millimetres, so pass ``t``, model points, ``diameter`` and symmetries
@@ -15,8 +15,12 @@ from evaluate.matching import cost_matrix, match_greedy, match_hungarian
 from evaluate.metrics import mssd_batch, re_te_sym_batch
 from evaluate.operating_point import OperatingPoint
 
-# BOP 2019: MSSD correctness thresholds as fractions of the object diameter.
-BOP_MSSD_THRESHOLDS = tuple(np.arange(0.05, 0.51, 0.05))
+# BOP 2019 correctness thresholds: MSSD and VSD as fractions of the object diameter (VSD: of
+# its value), MSPD in pixels of a 640-pixel-wide image (scaled by the image width).
+BOP_THRESHOLDS = {"mssd": tuple(np.arange(0.05, 0.51, 0.05)), "mspd": tuple(np.arange(5.0, 51.0, 5.0)),
+                  "vsd": tuple(np.arange(0.05, 0.51, 0.05))}
+# BOP normalises MSPD to an image 640 pixels wide.
+BOP_MSPD_WIDTH = 640.0
 
 
 def _inverse(hyp_inst, k):
@@ -36,7 +40,7 @@ def _take(matrix, rows, cols, fill=np.nan):
 
 
 def evaluate_scene(R_est, t_est, scores, R_gt, t_gt, visib_fract, pts, syms, diameter, *,
-                   object_name=None, cost_cap=None, mssd_max=None):
+                   object_name=None, cost_cap=None, mssd_max=None, vertices=None):
     """Score the hypotheses of one object in one scene against its ground-truth instances.
 
     Parameters
@@ -72,6 +76,11 @@ def evaluate_scene(R_est, t_est, scores, R_gt, t_gt, visib_fract, pts, syms, dia
     mssd_max : float, optional
         MSSD values at or above this are stored as inf; default 0.5 * ``diameter``,
         the largest BOP threshold.
+    vertices : (V, 3) float, optional
+        Points MSSD is the maximum over [mm]: the mesh vertices, as bop_toolkit takes
+        those of ``models_eval`` (its convex-hull vertices suffice,
+        :func:`evaluate.metrics.hull_points`); default ``pts``. The thesis cost and the
+        errors stay on ``pts``.
 
     Returns
     -------
@@ -80,7 +89,8 @@ def evaluate_scene(R_est, t_est, scores, R_gt, t_gt, visib_fract, pts, syms, dia
 
         - ``object``, ``diameter``, ``cost_cap``, ``mssd_max``, ``scores`` (h,),
           ``visib_fract`` (k,)
-        - ``cost``, ``te``, ``re``, ``mssd``: per pair (te, re: symmetry-aware pair)
+        - ``cost``, ``te``, ``re``, ``mssd``: per pair (te, re: symmetry-aware pair; mssd
+          inf, as bop_toolkit, where the two origins are a diameter or more apart)
         - ``inst_hyp`` (k,): hypothesis assigned to each instance (Hungarian on the
           capped cost); ``inst_cost``, ``inst_te``, ``inst_re``, ``inst_mssd`` (k,)
           for that pair, NaN if unassigned
@@ -109,7 +119,10 @@ def evaluate_scene(R_est, t_est, scores, R_gt, t_gt, visib_fract, pts, syms, dia
     pair = (np.repeat(R_est, k, axis=0), np.repeat(t_est, k, axis=0),
             np.tile(R_gt, (h, 1, 1)), np.tile(t_gt, (h, 1)))
     re, te = (a.reshape(h, k) for a in re_te_sym_batch(*pair, syms))
-    mssd = mssd_batch(*pair, pts, syms, max_error=mssd_max).reshape(h, k)
+    mssd = mssd_batch(*pair, pts if vertices is None else _checks.points(vertices, "vertices"), syms,
+                      max_error=mssd_max).reshape(h, k)
+    # bop_toolkit's eval_calc_errors skips pairs whose bounding spheres (about the origins) do not overlap.
+    mssd[np.linalg.norm(pair[1] - pair[3], axis=1).reshape(h, k) >= diameter] = np.inf
 
     hyp_inst = match_hungarian(cost, cap=cost_cap)
     inst_hyp = _inverse(hyp_inst, k)
@@ -304,46 +317,120 @@ def error_histograms(records, kind="total", op=OperatingPoint(), te_max=100.0, r
     return {"te": te[te < te_max], "re": re[re < re_max]}
 
 
-def bop_mssd_recall(records, thresholds=BOP_MSSD_THRESHOLDS, op=OperatingPoint()):
-    """BOP-style average recall of MSSD (AR_MSSD), comparable with published BOP tables.
+def bop_top(scores, visib_fract, min_visib):
+    """The hypotheses BOP 2019 scores in an image for one object: the n best-scored, n its targets.
 
-    As bop_toolkit: per scene the ``n`` best-scored hypotheses are kept, with ``n``
-    the number of instances visible enough; each threshold ``th * diameter`` greedily
-    matches them (:func:`evaluate.matching.match_greedy`) to those instances; the
-    recall per threshold is pooled over scenes and averaged over thresholds.
+    Parameters
+    ----------
+    scores : (h,) float
+    visib_fract : (k,) float
+    min_visib : float
+        Instances at least this visible are targets (BOP: 0.1).
+
+    Returns
+    -------
+    (n,) int
+        Hypothesis indices by decreasing score (input order on ties, as bop_toolkit's stable
+        sort), n = min(h, number of targets).
+    """
+    n = int(np.count_nonzero(np.asarray(visib_fract) >= min_visib))
+    return np.argsort(-np.asarray(scores, dtype=np.float64), kind="stable")[:n]
+
+
+def _bop_errors(rec, kind, top):
+    """(n, k, E) errors of the top hypotheses of a record, normalised as BOP thresholds them, and their limit."""
+    if kind == "mssd":
+        return rec["mssd"][top][..., None] / rec["diameter"], rec["mssd_max"] / rec["diameter"]
+    if "bop_top" not in rec:
+        raise ValueError(f"AR_{kind.upper()} needs records of evaluate.score.scene_records (with {kind!r})")
+    if not np.array_equal(rec["bop_top"], top):
+        raise ValueError(f"the record's {kind!r} errors are of other hypotheses: score with the same min_visib")
+    if kind == "mspd":
+        scale = BOP_MSPD_WIDTH / rec["im_width"]
+        return rec["mspd"][..., None] * scale, rec["mspd_max"] * scale
+    return rec["vsd"], np.inf
+
+
+def bop_recalls(records, kind, thresholds=None, op=OperatingPoint()):
+    """BOP 2019 recall of one pose error at every threshold (and every VSD tau), pooled over the records.
+
+    As bop_toolkit (eval_calc_errors with ``n_top = -1``, eval_calc_scores): per image and
+    object the ``n`` best-scored hypotheses are kept (:func:`bop_top`), ``n`` its instances
+    visible enough (the targets); for each threshold they are greedily matched
+    (:func:`evaluate.matching.match_greedy`) to those instances, an error counting when it is
+    below the threshold; recall is matches / targets over all records.
 
     Parameters
     ----------
     records : list of dict
-        :func:`evaluate_scene` outputs.
-    thresholds : (n,) float
-        Fractions of the diameter; default 0.05, 0.10, ..., 0.50. Each must be at most
-        ``mssd_max / diameter`` of every record.
+        :func:`evaluate_scene` outputs; for ``mspd`` and ``vsd``, those of
+        :func:`evaluate.score.scene_records`, which add ``bop_top``, ``mspd`` (n, k) px,
+        ``mspd_max``, ``im_width`` and ``vsd`` (n, k, T).
+    kind : {"mssd", "mspd", "vsd"}
+    thresholds : (m,) float, optional
+        Default ``BOP_THRESHOLDS[kind]``: fractions of the diameter (mssd), pixels at an image
+        width of 640 (mspd), VSD values (vsd). Each must be within what the records hold
+        (``mssd_max`` / diameter, ``mspd_max`` scaled).
     op : OperatingPoint
-        Its ``min_visib`` is the minimum visible fraction of a valid instance (BOP: 0.1).
+        Its ``min_visib`` is the minimum visible fraction of a target (BOP: 0.1).
+
+    Returns
+    -------
+    (E, m) float
+        Recall per error element (VSD: per tau; one row otherwise) and threshold; NaN without
+        any target.
+    """
+    if kind not in BOP_THRESHOLDS:
+        raise ValueError(f"kind must be one of {', '.join(BOP_THRESHOLDS)}; got {kind!r}")
+    thresholds = _checks.finite(_checks.array(BOP_THRESHOLDS[kind] if thresholds is None else thresholds,
+                                              "thresholds"), "thresholds")
+    if thresholds.ndim != 1 or len(thresholds) == 0 or np.any(thresholds <= 0):
+        raise ValueError("thresholds must be a non-empty 1-D array of positive values")
+    hits, targets = 0, 0
+    for rec in records:
+        valid = rec["visib_fract"] >= op.min_visib
+        top = bop_top(rec["scores"], rec["visib_fract"], op.min_visib)
+        errors, limit = _bop_errors(rec, kind, top)
+        if thresholds.max() > limit * (1 + 1e-12):
+            raise ValueError(f"thresholds go up to {thresholds.max()}, above what the record holds ({limit}); "
+                             "score with a larger limit (evaluate_scene's mssd_max)")
+        targets += int(valid.sum())
+        count = np.zeros((errors.shape[2], len(thresholds)))
+        for e in range(errors.shape[2]):
+            for i, th in enumerate(thresholds):
+                count[e, i] = np.count_nonzero(match_greedy(errors[:, :, e], rec["scores"][top], th, valid) >= 0)
+        hits = hits + count
+    if not targets:
+        return np.full((len(BOP_THRESHOLDS["vsd"]) if kind == "vsd" else 1, len(thresholds)), np.nan)
+    return hits / targets
+
+
+def bop_average_recall(records, kind, thresholds=None, op=OperatingPoint()):
+    """BOP 2019 average recall of one pose error (AR_MSSD, AR_MSPD or AR_VSD), comparable with BOP tables.
+
+    The mean of :func:`bop_recalls` over its thresholds (and VSD's taus).
 
     Returns
     -------
     float
-        AR_MSSD in [0, 1]; NaN without any valid instance.
+        In [0, 1]; NaN without any target.
     """
-    thresholds = _checks.finite(_checks.array(thresholds, "thresholds"), "thresholds")
-    if thresholds.ndim != 1 or len(thresholds) == 0 or np.any(thresholds <= 0):
-        raise ValueError("thresholds must be a non-empty 1-D array of positive fractions of the diameter")
-    min_visib = op.min_visib
-    hits, targets = np.zeros(len(thresholds)), 0
-    for rec in records:
-        limit = thresholds * rec["diameter"]
-        if np.any(limit > rec["mssd_max"]):
-            raise ValueError(f"thresholds go up to {thresholds.max()} x diameter, above the record's "
-                             f"mssd_max ({rec['mssd_max']}); evaluate_scene with a larger mssd_max")
-        valid = rec["visib_fract"] >= min_visib
-        n = int(valid.sum())
-        targets += n
-        top = np.argsort(-rec["scores"], kind="stable")[:n]
-        for i, lim in enumerate(limit):
-            hits[i] += np.count_nonzero(match_greedy(rec["mssd"][top], rec["scores"][top], lim, valid) >= 0)
-    return float(np.mean(hits / targets)) if targets else float("nan")
+    return float(np.mean(bop_recalls(records, kind, thresholds, op)))
+
+
+def bop19_scores(records, op=OperatingPoint()):
+    """BOP 2019's scores of records: ``{"ar_vsd", "ar_mssd", "ar_mspd", "ar"}``, ``ar`` their mean (BOP's AR).
+
+    Parameters
+    ----------
+    records : list of dict
+        :func:`evaluate.score.scene_records` outputs, of one object or pooled over objects
+        (bop_toolkit pools a dataset's objects).
+    op : OperatingPoint
+    """
+    out = {f"ar_{kind}": bop_average_recall(records, kind, op=op) for kind in ("vsd", "mssd", "mspd")}
+    out["ar"] = float(np.mean(list(out.values())))
+    return out
 
 
 def group_by_object(records):

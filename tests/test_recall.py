@@ -150,8 +150,8 @@ def test_records_agree_with_the_reference_definitions():
     assert np.isinf(rec["mssd"][~near]).all()
     # AR_MSSD as BOP's scoring computes it, from the reference errors.
     expected = bop.bop_mssd_ar([{"mssd": mssd, "scores": scores, "visib_fract": visib, "diameter": d}],
-                               recall.BOP_MSSD_THRESHOLDS, 0.1)
-    assert recall.bop_mssd_recall([rec]) == pytest.approx(expected, abs=1e-15)
+                               recall.BOP_THRESHOLDS["mssd"], 0.1)
+    assert recall.bop_average_recall([rec], "mssd") == pytest.approx(expected, abs=1e-15)
 
 
 def test_bop_mssd_recall_by_hand():
@@ -162,11 +162,11 @@ def test_bop_mssd_recall_by_hand():
            "mssd": np.array([[12.0, 30.0, 1.0], [8.0, np.inf, np.inf], [1.0, 1.0, 1.0]])}
     # Greedy: at 5 nothing; at 10 hypothesis 1 takes instance 0; from 15 on hypothesis 0 takes
     # instance 0 first and hypothesis 1 has nothing left below the threshold.
-    assert recall.bop_mssd_recall([rec]) == pytest.approx(9 / 20)
-    assert bop.bop_mssd_ar([rec], recall.BOP_MSSD_THRESHOLDS, 0.1) == pytest.approx(9 / 20)
-    assert recall.bop_mssd_recall([rec], thresholds=[0.1]) == 0.5
+    assert recall.bop_average_recall([rec], "mssd") == pytest.approx(9 / 20)
+    assert bop.bop_mssd_ar([rec], recall.BOP_THRESHOLDS["mssd"], 0.1) == pytest.approx(9 / 20)
+    assert recall.bop_average_recall([rec], "mssd", thresholds=[0.1]) == 0.5
     with pytest.raises(ValueError, match="mssd_max"):
-        recall.bop_mssd_recall([rec], thresholds=[0.6])
+        recall.bop_average_recall([rec], "mssd", thresholds=[0.6])
 
 
 def test_curves_and_histograms(two_cubes, pipes):
@@ -198,7 +198,7 @@ def test_empty_cases():
     assert no_hyp["inst_hyp"].tolist() == [-1] and no_inst["hyp_cheapest"].tolist() == [-1]
     assert recall.top1_recall([no_hyp]) == 0.0 and recall.total_recall([no_hyp]) == 0.0
     assert np.isnan(recall.top1_recall([no_inst])) and np.isnan(recall.total_recall([]))
-    assert np.isnan(recall.bop_mssd_recall([no_inst]))
+    assert np.isnan(recall.bop_average_recall([no_inst], "mssd"))
     assert np.isnan(recall.recall_curves([no_inst])["recall_vs_rot"]).all()
 
 
@@ -230,7 +230,7 @@ def test_evaluate_scene_rejects_bad_input(change, match):
     (lambda r: recall.total_recall(r, matching="auction"), "matching must be"),
     (lambda r: recall.total_recall(r, OperatingPoint(min_visib=2.0)), "min_visib"),
     (lambda r: recall.recall_curves(r, tau_trans=np.ones((2, 2))), "1-D"),
-    (lambda r: recall.bop_mssd_recall(r, thresholds=[]), "thresholds"),
+    (lambda r: recall.bop_average_recall(r, "mssd", thresholds=[]), "thresholds"),
 ])
 def test_aggregates_reject_bad_arguments(two_cubes, call, match):
     with pytest.raises(ValueError, match=match):
