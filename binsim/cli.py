@@ -116,6 +116,7 @@ def cmd_generate(args):
     import numpy as np
     from tqdm import tqdm
 
+    from .dataset import WriteError
     from .generate import generate, prepare
 
     if not 1 <= args.scenes <= MAX_SCENES:
@@ -145,6 +146,11 @@ def cmd_generate(args):
         stats = generate(setup, out, args.scenes, resume=args.resume, overwrite=args.overwrite,
                          ply_dir=args.ply, progress=progress, workers=workers, executor=args.executor,
                          address=args.address)
+    except WriteError as e:
+        parts = out.with_name(out.name + ".parts")
+        then = (f"finished scenes are kept in {parts}: make room, then rerun with --resume" if parts.exists()
+                else "nothing was written: make room and run again")
+        raise UsageError(f"cannot write {e.filename}: {e.strerror}; {then}") from None
     finally:
         bar.close()
     if stats["complete"]:

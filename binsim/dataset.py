@@ -8,6 +8,7 @@ shards, from which ``resume`` carries on; only the same run (same fingerprint)
 is continued. One writer at a time holds ``<out>.lock`` (docs/reliability.md).
 """
 
+import contextlib
 import datetime
 import fcntl
 import functools
@@ -114,15 +115,70 @@ def _differences(stored, wanted, limit=3):
     return "; ".join(shown) + (f" (and {len(keys) - limit} more)" if len(keys) > limit else "")
 
 
+# HDF5 reports a failed write as RuntimeError or OSError, naming errno only in its message text.
+_HDF5_ERRNO = re.compile(r"errno = (\d+), error message = '([^']*)'")
+
+
+class WriteError(OSError):
+    """A file could not be written (disk full, quota, file size limit): one line naming the path."""
+
+
+def _write_error(err, path):
+    """``err`` (an OSError, or HDF5's RuntimeError about a failed write) as a :class:`WriteError` naming ``path``."""
+    code, why = getattr(err, "errno", None), getattr(err, "strerror", None)
+    if m := _HDF5_ERRNO.search(str(err)):  # h5py's strerror is its whole message
+        code, why = int(m.group(1)), m.group(2)
+    if why is None:
+        return None
+    return WriteError(code, why, str(path))
+
+
+@contextlib.contextmanager
+def _writing(path):
+    """Turn a failed write inside the block into a :class:`WriteError` naming ``path`` (else re-raise)."""
+    try:
+        yield
+    except (OSError, RuntimeError) as err:
+        if isinstance(err, WriteError) or (named := _write_error(err, path)) is None:
+            raise
+        raise named from None
+
+
 def _atomic_h5(path, fill):
+    """Write the HDF5 file ``path`` by ``fill(h5py.File)`` under a temporary name, then rename it."""
     tmp = path.with_name(path.name + f".tmp{os.getpid()}")
     try:
-        with h5py.File(tmp, "w") as f:
-            fill(f)
-        os.replace(tmp, path)
+        with _writing(path):
+            with h5py.File(tmp, "w") as f:
+                fill(f)
+            os.replace(tmp, path)
     finally:
         if tmp.exists():
             tmp.unlink()
+
+
+def _atomic_bytes(path, data):
+    """Write ``data`` to ``path`` under a temporary name, then rename it.
+
+    Small HDF5 files (shards, the run's meta file) are made in memory and written
+    this way: HDF5 can crash the process when a write to a file fails (disk full).
+    """
+    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+    try:
+        with _writing(path):
+            tmp.write_bytes(data)
+            os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def _h5_bytes(fill):
+    """The bytes of an HDF5 file made in memory by ``fill(h5py.File)``."""
+    buf = io.BytesIO()
+    with h5py.File(buf, "w") as f:
+        fill(f)
+    return buf.getvalue()
 
 
 def shard_bytes(frames):
@@ -139,10 +195,8 @@ def shard_bytes(frames):
     bytes
         An HDF5 file holding ``/scenes/<scene_id>``.
     """
-    buf = io.BytesIO()
-    with h5py.File(buf, "w") as f:
-        _write_scene(f.create_group("scenes"), [frames] if isinstance(frames, Scene) else list(frames))
-    return buf.getvalue()
+    frames = [frames] if isinstance(frames, Scene) else list(frames)
+    return _h5_bytes(lambda f: _write_scene(f.create_group("scenes"), frames))
 
 
 def scenes_from_shard(data):
@@ -227,7 +281,7 @@ def _write_scene(group, frames):
                 _store(cg, name, getattr(s, name))
 
 
-_TEMPORARY = re.compile(r"\.tmp\d+$")  # the suffix of _atomic_h5 and write_shard files
+_TEMPORARY = re.compile(r"\.tmp\d+$")  # the suffix of _atomic_h5 and _atomic_bytes files
 
 
 class DatasetWriter:
@@ -325,7 +379,7 @@ class DatasetWriter:
         else:
             self._made_parts = not self.parts.exists()
             self.parts.mkdir(exist_ok=True)
-            _atomic_h5(meta, lambda f: self._write_meta(f, models))
+            _atomic_bytes(meta, _h5_bytes(lambda f: self._write_meta(f, models)))
 
     def _check_same_run(self, file, what):
         try:
@@ -370,14 +424,7 @@ class DatasetWriter:
 
     def write_shard(self, index, data):
         """Store the shard of scene ``index`` (bytes from :func:`shard_bytes`) durably."""
-        path = self._shard(index)
-        tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-        try:
-            tmp.write_bytes(data)
-            os.replace(tmp, path)
-        finally:
-            if tmp.exists():
-                tmp.unlink()
+        _atomic_bytes(self._shard(index), data)
 
     def finish(self):
         """Assemble scenes ``0..n_scenes-1`` into the dataset file and remove the shards."""

@@ -13,6 +13,7 @@ import logging
 import multiprocessing
 import multiprocessing.connection
 import os
+import signal
 import threading
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
@@ -126,11 +127,14 @@ def _exit_when_parent_ends():
 
 
 def exit_with_parent():
-    """In a spawned worker process: end it as soon as its parent ends, however the parent ends.
+    """In a spawned worker process: end it as soon as its parent ends, however the parent ends; ignore Ctrl-C.
 
     A SIGKILLed parent never tells its workers; without this they would wait on their
-    queue (or go on with a task) as orphans.
+    queue (or go on with a task) as orphans. A terminal's Ctrl-C reaches the whole
+    process group: the parent alone handles it and kills its workers, which would
+    otherwise each print a traceback.
     """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     threading.Thread(target=_exit_when_parent_ends, daemon=True).start()
 
 
@@ -166,10 +170,17 @@ def _bounded(items, limit, submit, first_done, result, cancel):
 
 def _processes(fn, shared, items, workers):
     ctx = multiprocessing.get_context("spawn")
+
     with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=(fn, shared)) as pool:
-        yield from _bounded(items, workers * _INFLIGHT_PER_WORKER, lambda item: pool.submit(_call, item),
-                            lambda futures: wait(futures, return_when=FIRST_COMPLETED)[0],
-                            lambda future: future.result(), lambda future: future.cancel())
+        try:
+            yield from _bounded(items, workers * _INFLIGHT_PER_WORKER, lambda item: pool.submit(_call, item),
+                                lambda futures: wait(futures, return_when=FIRST_COMPLETED)[0],
+                                lambda future: future.result(), lambda future: future.cancel())
+        except BaseException:  # Ctrl-C, a failed task: the workers ignore SIGINT, so stop them here
+            # ProcessPoolExecutor (before Python 3.14) can only wait for running tasks to finish.
+            for proc in list((pool._processes or {}).values()):
+                proc.kill()
+            raise
 
 
 def _ray(fn, shared, items, workers, address):

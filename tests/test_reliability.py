@@ -135,6 +135,44 @@ def test_ctrl_c_releases_the_lock_and_keeps_the_finished_scenes(tmp_path):
     assert len(list(parts.glob("scene_*.h5"))) >= 2 and not out.with_name("d.h5.lock").exists()
 
 
+def _group_ctrl_c(argv, started, cwd):
+    """Run ``argv`` in its own process group, press Ctrl-C (SIGINT to the whole group, as a terminal
+    does) once ``started()``, and return (exit code, stderr, processes left in the group)."""
+    proc = subprocess.Popen(argv, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, cwd=cwd,
+                            start_new_session=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None and not started():
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    time.sleep(0.5)
+    try:
+        os.killpg(proc.pid, 0)
+        left = True
+    except ProcessLookupError:
+        left = False
+    return proc.returncode, err, left
+
+
+def test_ctrl_c_to_the_process_group_stops_the_workers_with_one_line(tmp_path, tiny_data):
+    # Workers ignore Ctrl-C and their parent kills them: a worker interrupted mid-task printed
+    # "Process SpawnProcess-N:" and a traceback after the parent's line.
+    out = tmp_path / "d.h5"
+    argv = [sys.executable, "-m", "binsim.cli", *_argv(out, scenes=200)]
+    argv[argv.index("--workers") + 1] = "2"
+    code, err, left = _group_ctrl_c(argv, lambda: len(list(Path(f"{out}.parts").glob("scene_*.h5"))) >= 2, tmp_path)
+    assert (code, err.strip().splitlines(), left) == (
+        130, ["binsim: interrupted; finished scenes are kept, rerun with --resume"], False), err
+    run = tmp_path / "run"
+    argv = [sys.executable, "-m", "evaluate.cli", "run", "ppf", "--data", str(tiny_data), "--out", str(run),
+            "--workers", "2", "--quiet"]
+    progress = run / "ppf.progress.jsonl"
+    code, err, left = _group_ctrl_c(argv, lambda: progress.exists() and progress.read_text().count("\n") >= 1,
+                                    tmp_path)
+    assert (code, err.strip().splitlines(), left) == (
+        130, ["bench: interrupted; finished scenes are kept, rerun with --resume"], False), err
+
+
 # 5. Temporaries and failed starts.
 
 _TORN = """
@@ -163,6 +201,43 @@ def test_a_kill_during_assembly_leaves_temporaries_that_the_resume_removes(tmp_p
     assert _leftovers(out) == [] and not any(p.exists() for p in torn)
     with dataset.open(out) as ds:
         assert len(ds) == 3
+
+
+def _limited(max_bytes):
+    """A child's pre-exec: files it writes cannot grow past ``max_bytes`` (EFBIG, as a full disk's ENOSPC)."""
+    def limit():
+        import resource
+
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # the write fails with an error instead of a kill
+        resource.setrlimit(resource.RLIMIT_FSIZE, (max_bytes, max_bytes))
+    return limit
+
+
+def _error_of(run):
+    err = run.stderr.strip()
+    assert run.returncode == 2 and err.startswith("binsim: error:") and "\n" not in err, err
+    return err
+
+
+def test_a_full_disk_names_the_file_keeps_the_scenes_and_the_resume_finishes(tmp_path):
+    out = tmp_path / "d.h5"
+    cli = [sys.executable, "-m", "binsim.cli"]
+    # Before any scene: nothing is left that blocks the next run.
+    first = subprocess.run([*cli, *_argv(out)], preexec_fn=_limited(1), capture_output=True, text=True)
+    assert f"cannot write {out}.parts/meta.h5: File too large; nothing was written" in _error_of(first)
+    assert list(tmp_path.iterdir()) == []
+    # During assembly: every shard fits, the dataset does not.
+    _interrupted(out, after=2, scenes=2)
+    parts = Path(f"{out}.parts")
+    biggest = max(p.stat().st_size for p in parts.iterdir())
+    full = subprocess.run([*cli, *_argv(out, "--resume")], preexec_fn=_limited(biggest + 1), capture_output=True,
+                          text=True)
+    assert f"cannot write {out}: " in _error_of(full) and f"kept in {parts}: make room, then rerun" in full.stderr
+    assert _leftovers(out) == ["d.h5.parts"]
+    assert sorted(p.name for p in parts.iterdir()) == ["meta.h5", "scene_000000.h5", "scene_000001.h5"]
+    assert binsim_main(_argv(out, "--resume")) == 0 and _leftovers(out) == []
+    with dataset.open(out) as ds:
+        assert len(ds) == 2
 
 
 def test_a_sigkilled_writer_leaves_a_stale_lock_that_the_next_run_takes_over(tmp_path):
