@@ -177,6 +177,28 @@ def test_open_tube_uses_its_surface():
     assert len(found["continuous"]) == 1 and len(found["discrete"]) == 1
 
 
+def test_multi_body_pair_of_boxes():
+    """Two separate bodies: the symmetries of the pair (D2 about their midpoint), not of one box."""
+    a = trimesh.creation.box([20.0, 10.0, 5.0])
+    pair = trimesh.util.concatenate([a, a.copy().apply_translation([40.0, 0.0, 0.0])])
+    found = sd.detect_symmetries(pair, n_points=N)
+    assert same_group(found, {"discrete": [flip(u, (20, 0, 0)).ravel().tolist() for u in np.eye(3)]}, 60.0)
+    # With one box taller only the flip about the line through both stays.
+    b = trimesh.creation.box([20.0, 10.0, 6.0]).apply_translation([40.0, 0.0, 0.0])
+    found = sd.detect_symmetries(trimesh.util.concatenate([a, b]), n_points=N)
+    assert same_group(found, {"discrete": [flip([1, 0, 0]).ravel().tolist()]}, 60.0)
+
+
+def test_tetrahedron_gives_its_12_rotations():
+    """Equal moments about every axis: the 3-fold axes come from the face normals."""
+    tet = trimesh.Trimesh(20.0 * np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]]),
+                          [[0, 1, 2], [0, 3, 1], [0, 2, 3], [1, 3, 2]])
+    found = sd.detect_symmetries(tet, n_points=N)
+    three_fold = sd._rigid(sd._rotation(sd._unit([1, 1, 1]), 2 * math.pi / 3), np.zeros(3))
+    assert same_group(found, group_of([three_fold, flip([1, 0, 0])]), 60.0)
+    assert len(found["discrete"]) == 11
+
+
 def test_asymmetric_bracket_gives_nothing():
     mesh = l_bracket()
     assert sd.detect_symmetries(mesh, n_points=N) == {"discrete": [], "continuous": []}
