@@ -1,4 +1,4 @@
-"""Benchmark: scoring bin-picking scenes with evaluate.recall.evaluate_scene, vectorised vs a per-symmetry loop.
+"""Benchmark: scoring bin-picking scenes, vectorised vs a per-symmetry loop, and ``bench score`` vs an older revision.
 
 Each scene has 30 instances of a pipe (continuous rotational symmetry plus a flip:
 630 transforms at the default step) in a 480 x 400 mm bin and 45 hypotheses (30 near
@@ -13,12 +13,21 @@ repository root:
 The loop baseline takes seconds per scene, so by default it runs on 5 scenes and is
 scaled to --scenes; the vectorised timings are the best of --repeat runs. The cost
 matrix is the same code on both sides; it is timed on its own in each.
+
+With ``--csv-rows N --baseline REV`` it times instead what ``bench score`` does with a
+results CSV of N rows (reading it, scoring every scene, summarising) on a generated
+dataset of --csv-scenes conrod scenes, with this tree and with git revision REV (its
+evaluate/ and binsim/ from ``git archive``), each in a fresh process, side by side:
+
+    python benchmarks/bench_evaluate.py --csv-rows 100000 --baseline 006e3b0
 """
 
 import argparse
 import os
 import platform
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -84,6 +93,79 @@ def cpu_name():
         return platform.processor() or "unknown CPU"
 
 
+ROOT = Path(__file__).resolve().parents[1]
+# Run in a fresh process by csv_benchmark: time reading a CSV and scoring it, as bench score does.
+_SCORE = """
+import sys, time
+t0 = time.perf_counter()
+from evaluate import bench
+from evaluate.results import read_hypotheses
+hyps = read_hypotheses(sys.argv[2], {"conrod": 1}, None)
+t1 = time.perf_counter()
+s = bench.score_results(sys.argv[1], {"x": sys.argv[2]})["variants"]["x"]["objects"]["conrod"]
+t2 = time.perf_counter()
+print(t1 - t0, t2 - t0, s["total"], s["ar_mssd"], s.get("ar", float("nan")))
+"""
+
+
+def make_csv_case(folder, n_scenes, n_rows, seed=0):
+    """A dataset of conrod piles and a CSV of ``n_rows`` hypotheses spread over its scenes: a tenth near
+    the instances (up to 0.3 rad, 20 mm off), the rest anywhere in the bin."""
+    from binsim import dataset
+    from binsim.generate import generate, prepare
+    from evaluate import results
+
+    data = Path(folder) / "conrod.h5"
+    generate(prepare(["conrod"], sets=["camera.width=640", "camera.height=512", "camera.fx=825", "camera.fy=825",
+                                       "camera.cx=319.5", "camera.cy=255.5", "count=[12, 12]"], seed=seed),
+             data, n_scenes)
+    rng = np.random.default_rng(seed)
+    rows = []
+    with dataset.open(data) as d:
+        per = n_rows // len(d)
+        for i in range(len(d)):
+            gt = d[i].gt_T_camera_object
+            for j in range(per):
+                T = gt[j % len(gt)].copy()
+                if j % 10:
+                    T[:3, :3] = Rotation.random(random_state=rng.integers(1 << 31)).as_matrix()
+                    T[:3, 3] += np.r_[rng.uniform(-0.3, 0.3, 2), rng.uniform(-0.05, 0.05)]
+                else:
+                    T[:3, :3] = T[:3, :3] @ Rotation.from_rotvec(rng.normal(size=3) * 0.1).as_matrix()
+                    T[:3, 3] += rng.normal(size=3) * 0.007
+                rows.append({"scene_id": i, "im_id": 0, "obj_id": 1, "score": float(rng.random()), "T": T,
+                             "time": 1.0})
+    csv = Path(folder) / "x_conrod-test.csv"
+    results.write_bop_csv(csv, rows)
+    return data, csv
+
+
+def csv_benchmark(args):
+    """``bench score``'s work on one CSV with this tree and with ``args.baseline``, in fresh processes."""
+    with tempfile.TemporaryDirectory() as tmp:
+        data, csv = make_csv_case(tmp, args.csv_scenes, args.csv_rows)
+        base = Path(tmp) / "baseline"
+        base.mkdir()
+        archive = subprocess.run(["git", "-C", str(ROOT), "archive", args.baseline, "evaluate", "binsim"],
+                                 capture_output=True, check=True).stdout
+        subprocess.run(["tar", "-x", "-C", str(base)], input=archive, check=True)
+        figures = {}
+        for label, tree in (("this tree", ROOT), (f"baseline {args.baseline}", base)):
+            env = {**os.environ, "PYTHONPATH": str(tree)}
+            out = subprocess.run([sys.executable, "-c", _SCORE, str(data), str(csv)], env=env, cwd=tmp,
+                                 capture_output=True, text=True, check=True).stdout.split()
+            figures[label] = [float(x) for x in out]
+    print(f"bench score: {args.csv_rows} rows on {args.csv_scenes} scenes of 12 conrods (640 x 512), "
+          f"one process; machine: {cpu_name()}, {os.cpu_count()} cores")
+    (new, a), (old, b) = figures.items()
+    print(f"{'':28s}{new:>14s}{old:>22s}{'ratio':>9s}")
+    for label, i in (("read the CSV [s]", 0), ("read and score [s]", 1)):
+        print(f"{label:28s}{a[i]:14.1f}{b[i]:22.1f}{b[i] / a[i]:8.1f}x")
+    print(f"total recall {a[2]:.4f} / {b[2]:.4f}, AR_MSSD {a[3]:.4f} / {b[3]:.4f} (vertices / sampled points), "
+          f"BOP AR {a[4]:.4f}")
+    return 0
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenes", type=int, default=50)
@@ -92,7 +174,14 @@ def main(argv=None):
                         help="scenes for the (slow) loop baseline, scaled to --scenes")
     parser.add_argument("--repeat", type=int, default=3, help="vectorised runs; the best is reported")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--csv-rows", type=int, default=0, help="time bench score on a CSV of this many rows")
+    parser.add_argument("--csv-scenes", type=int, default=20, help="scenes of that CSV's dataset")
+    parser.add_argument("--baseline", help="git revision to time bench score against (with --csv-rows)")
     args = parser.parse_args(argv)
+    if args.csv_rows:
+        if not args.baseline:
+            parser.error("--csv-rows needs --baseline REV")
+        return csv_benchmark(args)
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
     import bop_reference as bop
 

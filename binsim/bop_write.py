@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import shutil
 from collections import Counter
 from pathlib import Path
@@ -24,6 +25,60 @@ from .units import MM, pose_to_bop
 DEPTH_SCALE = 0.1
 # Test targets count the instances at least this visible, as bop_toolkit's enumerate_test_targets.py does.
 TARGET_MIN_VISIB = 0.1
+# VSD's visibility tolerance delta [mm] registered for binsim exports: bop_toolkit's for every
+# published dataset but ITODD (5 mm). binsim's sensors are noisier than ITODD's, and 15 mm
+# is what BOP results on other bin-picking data (IC-BIN, T-LESS) were scored with.
+VSD_DELTA = 15.0
+# The file beside the BOP files with what bop_toolkit needs to know of the dataset.
+ENTRY = "bop_toolkit_dataset_params.txt"
+
+
+def bop_name(name):
+    """A dataset name bop_toolkit can read back from a results file name (``METHOD_DATASET-SPLIT.csv``).
+
+    bop_toolkit splits the name at ``_`` and ``-``, so those are dropped: ``my_bin-2`` -> ``mybin2``.
+    """
+    return re.sub(r"[-_]", "", name)
+
+
+def dataset_params_entry(name, obj_ids, symmetric_ids, scene_ids, im_size, depth_range, delta=VSD_DELTA):
+    """What to add to bop_toolkit to register a dataset, as Python lines to paste.
+
+    Parameters
+    ----------
+    name : str
+        The dataset's name (:func:`bop_name`); its folder in ``BOP_PATH`` must have it.
+    obj_ids, symmetric_ids : list of int
+        All object ids, and those with symmetries.
+    scene_ids : list of int
+    im_size : (int, int)
+        Image width and height [px].
+    depth_range : (float, float)
+        Range of the camera-object distances [mm].
+    delta : float
+        VSD's visibility tolerance [mm].
+
+    Returns
+    -------
+    str
+    """
+    return f"""# Registering the binsim export {name!r} with bop_toolkit (written by binsim export-bop).
+# The dataset folder must be named {name!r} in BOP_PATH; results files {{METHOD}}_{name}-test.csv.
+
+# bop_toolkit_lib/dataset_params.py, get_model_params(): one entry in obj_ids, one in symmetric_obj_ids
+        "{name}": {list(obj_ids)},
+        "{name}": {list(symmetric_ids)},
+
+# bop_toolkit_lib/dataset_params.py, get_split_params(): a branch before the final else
+    elif dataset_name == "{name}":
+        p["scene_ids"] = {list(scene_ids)}
+        p["im_size"] = ({im_size[0]}, {im_size[1]})
+        if split == "test":
+            p["depth_range"] = ({depth_range[0]:.2f}, {depth_range[1]:.2f})  # Range of camera-object distances.
+
+# scripts/eval_bop19_pose.py (and eval_calc_errors.py): an entry in "vsd_deltas"
+                "{name}": {delta:g},
+"""
 
 
 def _write_json(path, content):
@@ -80,7 +135,10 @@ def export(dataset_path, out_dir, split="test", overwrite=False, progress=None):
     Returns
     -------
     dict
-        ``scenes``, ``instances``, ``files`` and ``size_bytes`` of the dataset written.
+        ``scenes``, ``images``, ``instances``, ``files``, ``rgb`` and ``size_bytes`` of the dataset
+        written; ``bop_name``, the name bop_toolkit knows it by (:func:`bop_name` of ``out_dir``'s),
+        and ``dataset_params``, the lines that register it with bop_toolkit
+        (:func:`dataset_params_entry`), also written to :data:`ENTRY` in ``out_dir``.
     """
     out = Path(out_dir)
     if not SPLIT.fullmatch(split):
@@ -95,7 +153,7 @@ def export(dataset_path, out_dir, split="test", overwrite=False, progress=None):
         if tmp.exists():  # left by an export that was killed
             shutil.rmtree(tmp)
         try:
-            stats = _write_dataset(data, tmp, split, progress)
+            stats = _write_dataset(data, tmp, split, progress, bop_name(out.name))
             old = out.with_name(out.name + ".old")
             shutil.rmtree(old, ignore_errors=True)
             if out.exists():
@@ -108,10 +166,10 @@ def export(dataset_path, out_dir, split="test", overwrite=False, progress=None):
     return stats
 
 
-def _write_dataset(data, root, split, progress):
+def _write_dataset(data, root, split, progress, bop_id):
     ids = data.obj_ids
     meshes = _write_models(data.objects, ids, root)
-    scenes_attrs, targets, instances, images = {}, [], 0, 0
+    scenes_attrs, targets, instances, images, distances = {}, [], 0, 0, []
     sequences, n_captures = data.sequences(), data.n_captures
     for scene_id, frames in enumerate(sequences):
         folder = root / split / f"{scene_id:06d}"
@@ -122,6 +180,7 @@ def _write_dataset(data, root, split, progress):
                 scene = data.capture(i, c)
                 im_id = scene.frame * n_captures + c
                 instances += len(scene.gt_object)
+                distances += np.linalg.norm(scene.gt_T_camera_object[:, :3, 3], axis=1).tolist()
                 images += 1
                 for name, entry in zip(SCENE_FILES, _write_image(scene, im_id, folder, ids, meshes)):
                     entries[name][im_id] = entry
@@ -147,8 +206,15 @@ def _write_dataset(data, root, split, progress):
             "attrs": {k: plain(v) for k, v in data.attrs.items() if k not in ("config", "format", "format_version")},
             "config": data.config, "scenes": scenes_attrs}
     (root / INFO).write_text(json.dumps(info, indent=1, sort_keys=True) + "\n")
+    entry = dataset_params_entry(
+        bop_id, sorted(ids.values()), sorted(ids[n] for n, o in data.objects.items()
+                                           if o.symmetries.get("discrete") or o.symmetries.get("continuous")),
+        list(range(len(sequences))), (cam["width"], cam["height"]),
+        (min(distances, default=0.0) * MM, max(distances, default=0.0) * MM))
+    (root / ENTRY).write_text(entry)
     files = [p for p in root.rglob("*") if p.is_file()]
     return {"scenes": len(sequences), "images": images, "instances": instances, "files": len(files),
+            "bop_name": bop_id, "dataset_params": entry,
             "rgb": any(p.parent.name == "rgb" for p in files),
             "size_bytes": sum(p.stat().st_size for p in files)}
 

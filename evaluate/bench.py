@@ -6,6 +6,7 @@ import numpy as np
 
 from binsim import dataset as ds_mod
 from binsim.bop_read import locate
+from binsim.bop_write import bop_name
 from binsim.schema import Number, check_keys, invalid, load_yaml
 from binsim.errors import UsageError
 from binsim import parallel
@@ -129,8 +130,14 @@ def make_job(base, data_path, objects, with_icp, params_file=None, protocol="del
 
 
 def _csv_name(variant, data_path):
-    # BOP: METHOD_DATASET-test.csv, where METHOD holds no underscore.
-    return f"{variant.replace('+', '-').replace('_', '-')}_{dataset_name(data_path).replace('_', '-')}-test.csv"
+    """BOP's results file name, ``METHOD_DATASET-SPLIT.csv``, as bop_toolkit parses it back.
+
+    DATASET is the dataset's name without ``_`` and ``-`` (:func:`binsim.bop_write.bop_name`), the
+    name ``binsim export-bop`` registers an export under; SPLIT a BOP dataset's split (``test`` for
+    a .h5 file). METHOD holds no underscore.
+    """
+    split = locate(data_path)[1].name.replace("_", "-") if Path(data_path).is_dir() else "test"
+    return f"{variant.replace('+', '-').replace('_', '-')}_{bop_name(dataset_name(data_path))}-{split}.csv"
 
 
 def run_benchmark(names, data_path, out_dir, scenes=None, workers=1, timeout=None, resume=False,

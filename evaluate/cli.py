@@ -61,6 +61,8 @@ def _parser():
     s.add_argument("--data", type=Path, required=True,
                    help="binsim dataset (.h5) or BOP dataset directory (root or split folder)")
     s.add_argument("--config", type=Path, help="bench config YAML for the operating point")
+    s.add_argument("--workers", type=int, help="scoring processes, one CPU each (default 1)")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
 
     sub.add_parser("list", help="list the available estimators and change-inference methods")
 
@@ -201,11 +203,26 @@ def cmd_tune(args):
 
 
 def cmd_score(args):
+    from tqdm import tqdm
+
     from .bench import invalid_note, load_bench_config, score_results, summary_table
 
     cfg = load_bench_config(args.config)
+    parallel.check_executor("local", args.workers)
     csvs = {path.stem.split("_")[0]: path for path in args.results}  # BOP: METHOD_DATASET-SPLIT.csv
-    summary = score_results(args.data, csvs, OperatingPoint.from_config(cfg))
+    bars = []  # made when scoring starts, so that a refused file prints no bar
+
+    def progress(n, total):
+        if not bars:
+            bars.append(tqdm(total=total, unit="scene", desc="score", disable=args.quiet))
+        bars[0].update(n)
+
+    try:
+        summary = score_results(args.data, csvs, OperatingPoint.from_config(cfg), workers=args.workers or 1,
+                                progress=progress)
+    finally:
+        for bar in bars:
+            bar.close()
     print(summary_table(summary))
     _note(invalid_note(summary))
 

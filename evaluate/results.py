@@ -10,7 +10,7 @@ import numpy as np
 from binsim.errors import UsageError
 from binsim.schema import invalid
 from binsim.reader import plain
-from binsim.units import pose_from_bop, pose_to_bop
+from binsim.units import MM, pose_to_bop
 
 BOP_FIELDS = ["scene_id", "im_id", "obj_id", "score", "R", "t", "time"]
 
@@ -85,26 +85,55 @@ def read_bop_csv(path):
     path = Path(path)
     if not path.exists():
         raise UsageError(f"results file not found: {path}")
-    out = []
     with path.open(newline="", errors="replace") as f:
         reader = csv.DictReader(f)
         missing = set(BOP_FIELDS) - set(reader.fieldnames or [])
         if missing:
             raise UsageError(f"{path}: not a BOP results CSV (missing columns {', '.join(sorted(missing))})")
-        for line, row in enumerate(reader, start=2):
-            ids = {}
-            for key in ("scene_id", "im_id", "obj_id"):
-                try:
-                    ids[key] = int(row[key])
-                except (TypeError, ValueError):
-                    raise invalid(key, row[key], "an integer", what="results column",
-                                  where=f"{path}, line {line}") from None
+        rows = list(reader)
+    out = []
+    for line, row in enumerate(rows, start=2):
+        ids = {}
+        for key in ("scene_id", "im_id", "obj_id"):
             try:
-                T = pose_from_bop(row["R"].split(), row["t"].split())
-            except (AttributeError, ValueError):  # AttributeError: the row ends before R or t
-                T = np.full((4, 4), np.nan)
-            out.append({**ids, "score": _number(row["score"]), "T": T, "time": _number(row["time"])})
+                ids[key] = int(row[key])
+            except (TypeError, ValueError):
+                raise invalid(key, row[key], "an integer", what="results column",
+                              where=f"{path}, line {line}") from None
+        out.append({**ids, "score": _number(row["score"]), "time": _number(row["time"])})
+    for row, T in zip(out, _poses([r["R"] for r in rows], [r["t"] for r in rows])):
+        row["T"] = T
     return out
+
+
+def _poses(R_texts, t_texts):
+    """(n, 4, 4) poses [m] of BOP ``R`` and ``t`` fields (:func:`binsim.units.pose_from_bop`), NaN where unreadable.
+
+    The numbers of all rows are converted at once (a Python call per row took most of the time of
+    reading a million-row file); only if that fails are the rows converted one by one.
+    """
+    def numbers(texts, n):
+        fields = [t.split() if isinstance(t, str) else [] for t in texts]  # None: the row ended before it
+        ok = np.array([len(f) == n for f in fields], dtype=bool)
+        values = np.full((len(fields), n), np.nan)
+        try:
+            values[ok] = np.array([f for f, good in zip(fields, ok) if good], dtype=np.float64).reshape(-1, n)
+        except ValueError:  # a field that is not a number: find it row by row
+            for i in np.flatnonzero(ok):
+                try:
+                    values[i] = np.array(fields[i], dtype=np.float64)
+                except ValueError:
+                    pass
+        return values
+
+    R, t = numbers(R_texts, 9), numbers(t_texts, 3)
+    bad = np.isnan(R).any(axis=1) | np.isnan(t).any(axis=1)
+    T = np.zeros((len(R), 4, 4))
+    T[:, :3, :3] = R.reshape(-1, 3, 3)
+    T[:, :3, 3] = t / MM
+    T[:, 3, 3] = 1.0
+    T[bad] = np.nan
+    return T
 
 
 def _number(text):

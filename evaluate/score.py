@@ -86,7 +86,7 @@ def bop_errors(R_est, t_est, scores, R_gt, t_gt, visib_fract, tab, K, dist_test,
         ``bop_top`` (n,): the hypotheses scored (:func:`evaluate.recall.bop_top`); ``mspd``
         (n, k) px, inf at or above ``mspd_max`` (BOP's largest threshold at this image
         width); ``im_width``; ``vsd`` (n, k, T) for the taus of :data:`evaluate.vsd.VSD_TAUS`,
-        with delta :data:`evaluate.vsd.VSD_DELTA`.
+        with delta ``binsim.bop_write.VSD_DELTA``.
     """
     top = bop_top(scores, visib_fract, min_visib)
     n, k = len(top), len(R_gt)

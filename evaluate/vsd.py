@@ -11,6 +11,7 @@ point ``(u, v)``, OpenCV's), which the test depth of a binsim scene follows too.
 import numpy as np
 import open3d as o3d
 
+from binsim.bop_write import VSD_DELTA
 from binsim.camera import hits
 from binsim.pinhole import Camera, pixel_rays
 
@@ -19,8 +20,7 @@ from .metrics import hull_points
 
 # BOP 2019: misalignment tolerances tau, as fractions of the object diameter.
 VSD_TAUS = tuple(np.arange(0.05, 0.51, 0.05))
-# Visibility tolerance delta [mm] for binsim datasets: BOP's for every dataset but ITODD (5 mm).
-VSD_DELTA = 15.0
+
 
 
 def distance_image(depth, K, window=None):
@@ -199,7 +199,7 @@ def vsd_errors(dist_test, K, renderer, R_est, t_est, R_gt, t_gt, diameter, delta
     diameter : float
         Object diameter, unit of ``t``.
     delta : float
-        Visibility tolerance, unit of ``t`` (default :data:`VSD_DELTA`, mm).
+        Visibility tolerance, unit of ``t`` (default ``binsim.bop_write.VSD_DELTA``, 15 mm).
     taus : (T,) float
         Misalignment tolerances, fractions of the diameter (default :data:`VSD_TAUS`).
 

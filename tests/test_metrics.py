@@ -184,6 +184,24 @@ def test_mssd_batch_max_error_only_hides_values_at_or_above_it(rng):
     assert np.all(np.isinf(got[shift >= limit]))
 
 
+@pytest.mark.parametrize("case", SYMMETRY_CASES)
+def test_mspd_batch_equals_the_reference_and_hides_only_values_at_or_above_max_error(rng, case):
+    syms = symmetry_transforms(SYMMETRY_CASES[case], 0.1)
+    pts = cylinder(rng, centre=(5.0, -3.0, 2.0))
+    R_est, t_est, R_gt, t_gt = random_pairs(rng, syms, 30)
+    exact = metrics.mspd_batch(R_est, t_est, R_gt, t_gt, K, pts, syms)
+    ref = [bop.mspd(*p, K, pts, to_bop(syms)) for p in zip(R_est, t_est, R_gt, t_gt)]
+    np.testing.assert_allclose(exact, ref, rtol=1e-9)
+    limit = float(np.median(exact))
+    cut = metrics.mspd_batch(R_est, t_est, R_gt, t_gt, K, pts, syms, max_error=limit)
+    below = exact < limit
+    assert 0 < below.sum() < len(exact)
+    np.testing.assert_array_equal(cut[below], exact[below])
+    assert np.all(np.isinf(cut[~below]))
+    with pytest.raises(ValueError, match="max_error"):
+        metrics.mspd_batch(R_est, t_est, R_gt, t_gt, K, pts, syms, max_error=0.0)
+
+
 def test_mssd_when_the_anchor_bound_ranks_symmetries_wrongly(rng):
     # Every point of an ellipsoid is a hull vertex, so the 32 anchors miss most of them and
     # the symmetry with the lowest anchor bound is often not the best one.
