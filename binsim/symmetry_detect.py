@@ -187,18 +187,23 @@ class _Surface:
 
 # --- detection -----------------------------------------------------------------------------
 
-def _snap_direction(u, candidates, test, slack=1e-5, max_angle=1e-4):
+def _snap_direction(u, candidates, test, limit, slack=2e-4, max_angle=3e-5):
     """``u`` replaced by the nearest of ``candidates`` (sign kept) when within ``max_angle`` rad and
-    ``test(direction)`` (a deviation) is no worse than ``test(u) + slack``: CAD axes come out exact."""
+    ``test(direction)`` (a deviation) is within ``limit`` and no worse than ``test(u) + slack``.
+
+    CAD axes come out exact. The slack is the noise of the distance query (about 1e-4 of the
+    diameter, see _Surface), far above what a 3e-5 rad turn can change.
+    """
     best = None
     for c in candidates:
         c = _unit(c) * (1.0 if c @ u >= 0 else -1.0)
-        angle = math.acos(min(1.0, abs(float(c @ u))))
+        angle = math.asin(min(1.0, float(np.linalg.norm(np.cross(c, u)))))
         if angle < max_angle and (best is None or angle < best[0]):
             best = (angle, c)
     if best is None or np.allclose(best[1], u, rtol=0, atol=1e-15):
         return u
-    return best[1] if test(best[1]) <= test(u) + slack else u
+    dev = test(best[1])
+    return best[1] if dev <= limit and dev <= test(u) + slack else u
 
 
 def _rotation_order(surf, axis, tol, max_order):
@@ -304,14 +309,15 @@ def _closure(generators, costs=None, limit=240):
 
 def _axis_angle(R):
     """Unit axis (3,) and angle [0, pi] of a (3, 3) rotation."""
-    angle = math.acos(max(-1.0, min(1.0, (np.trace(R) - 1.0) / 2.0)))
+    skew = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    # atan2, not acos of the trace: acos loses half the digits near 0 and pi.
+    angle = math.atan2(np.linalg.norm(skew) / 2.0, (np.trace(R) - 1.0) / 2.0)
     if angle < 1e-9:
         return np.array([0.0, 0.0, 1.0]), 0.0
     if angle > math.pi - 1e-6:
         w, V = np.linalg.eigh((R + R.T) / 2.0)
         return V[:, np.argmax(w)], angle
-    axis = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    return axis / np.linalg.norm(axis), angle
+    return skew / np.linalg.norm(skew), angle
 
 
 def _clean(x, eps=1e-12):
@@ -409,7 +415,7 @@ def detect_symmetries(mesh, tol=DEFAULT_TOL, max_order=DEFAULT_MAX_ORDER, n_poin
         if order != 1:
             # Exact coordinate axes for CAD parts: keep the snap only if it deviates no more.
             probe = CONTINUOUS_ANGLES[0] if order == "continuous" else 2 * math.pi / order
-            a = _snap_direction(a, coord, lambda d: surf.deviation(_rotation(d, probe), zero, surf.check))
+            a = _snap_direction(a, coord, lambda d: surf.deviation(_rotation(d, probe), zero, surf.check), tol)
         axes[i] = a
         orders.append(order)
 
@@ -434,10 +440,11 @@ def detect_symmetries(mesh, tol=DEFAULT_TOL, max_order=DEFAULT_MAX_ORDER, n_poin
         if u is not None:
             perp = [c - (c @ a) * a for c in coord]
             u = _snap_direction(u, [c for c in perp if np.linalg.norm(c) > 0.1],
-                                lambda d: surf.deviation(_rotation(d, math.pi), zero, surf.check))
+                                lambda d: surf.deviation(_rotation(d, math.pi), zero, surf.check), tol)
             generators.append(_rotation(u, math.pi))
     group = _verified_group(surf, generators, tol)
     primary = max(zip(axes, orders), key=lambda ao: 0 if ao[1] == 1 else ao[1])[0]
+    primary = primary if primary[np.argmax(np.abs(primary))] > 0 else -primary  # +z rather than -z
     return _as_sidecar(surf, _ordered(group[1:], primary), [])
 
 
@@ -475,9 +482,10 @@ def _ordered(rotations, primary):
         axis, angle = _axis_angle(R)
         if abs(axis @ primary) > 1 - 1e-6:
             signed = angle if axis @ primary > 0 else 2 * math.pi - angle
-            return (0, signed, 0.0)
+            return (0, round(signed, 9), 0.0)
         e1, e2 = _perpendicular_basis(primary)
-        return (1, angle, math.atan2(axis @ e2, axis @ e1) % math.pi)
+        # Rounded: angles equal up to floating noise (all flips are pi) sort by their axes.
+        return (1, round(angle, 9), round(math.atan2(axis @ e2, axis @ e1) % math.pi, 9) % round(math.pi, 9))
     return sorted(rotations, key=key)
 
 

@@ -1,6 +1,7 @@
 """binsim.symmetry_detect: the group found on built-in and generated parts, verification of declared symmetries."""
 
 import math
+import re
 
 import manifold3d as mf
 import numpy as np
@@ -86,6 +87,9 @@ def test_builtin_part_gives_its_sidecar_group(name):
     declared = sidecar_symmetries(name)
     assert same_group(found, declared, diameter(mesh)), (name, len(expanded(found)), len(expanded(declared)))
     assert found == parse_symmetries(found, "detected")  # already in the sidecar's normal form
+    # Exact axes and the sidecars' order: the printed block is the shipped one, byte for byte.
+    block = re.search(r"^symmetries:\n(?:  .*\n)*", (CAD_DIR / f"{name}.yaml").read_text(), re.M).group(0)
+    assert sd.to_yaml(found) == block
 
 
 def test_builtin_sidecars_all_pass_verification():
@@ -301,9 +305,3 @@ def test_to_yaml_round_trips_and_snaps():
     back = parse_symmetries(yaml.safe_load(text)["symmetries"], "yaml")
     np.testing.assert_allclose(back["discrete"][1], sym["discrete"][1], atol=1e-11)
     assert sd.to_yaml({"discrete": [], "continuous": []}) == "symmetries:\n  discrete: []\n  continuous: []\n"
-
-
-def test_to_yaml_of_a_builtin_detection_matches_the_sidecar_text():
-    found = sd.detect_symmetries(cad("pipe"), n_points=N)
-    assert sd.to_yaml(found) == ("symmetries:\n  discrete:\n  - [1, 0, 0, 0, 0, -1, 0, 0, 0, 0, -1, 0, 0, 0, 0, 1]\n"
-                                 "  continuous:\n  - axis: [0, 0, 1]\n    offset: [0, 0, 0]\n")
