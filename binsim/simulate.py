@@ -10,13 +10,15 @@ import ctypes
 import os
 import signal
 import sys
+import tempfile
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
 import trimesh
-from scipy.spatial import ConvexHull
+from scipy.optimize import linprog
+from scipy.spatial import ConvexHull, HalfspaceIntersection
 from scipy.spatial.transform import Rotation
 
 # Velocities are checked this often (steps); cheaper than every step, fine enough to see rest.
@@ -38,6 +40,18 @@ LAYOUT_DEFAULTS = {"type": "bin", "min_gap": 0.02, "drop_height": 0.005, "area":
 LAYOUTS = ("bin", "table")
 # Stable poses of this many meshes are kept per process (trimesh takes 0.1-0.25 s a part).
 STABLE_CACHE_SIZE = 64
+# Bullet pads each convex hull of a part by a margin of 0.001 physics units (pybullet's fixed
+# default; changeDynamics cannot change it for the hulls of a compound shape): in metres, resting
+# parts floated 1 mm above the floor and 2 mm from each other. Each hull is shrunk by the margin
+# (see shrink_hull), so the padded hull is the hull again with its edges and corners rounded by
+# the margin; and the physics runs in units of 1/WORLD_SCALE m, so the margin, and with it the
+# rounding, is 0.1 mm (a 1 mm margin let gear teeth sink 1 mm). Everything scales with lengths
+# (gravity, inertia, rolling friction, velocities), so the motion is the same in metres. Only
+# with ``physics.exact_contact``: dense piles of gears and brackets then interpenetrate by up to
+# 3 mm (docs/physics.md), so it is off by default.
+WORLD_SCALE = 10.0
+# Shrunk hulls of this many collision files are kept per process.
+HULL_CACHE_SIZE = 64
 
 
 @dataclass
@@ -253,6 +267,85 @@ def _connect():
         return BulletClient(pybullet.DIRECT)
 
 
+def shrink_hull(points, margin):
+    """The convex hull of ``points`` with each face moved inwards by ``margin``.
+
+    Padded by ``margin`` again (as Bullet pads a convex shape), it is the hull with its edges
+    and corners rounded. A hull thinner than twice the margin is shrunk by half its inradius
+    instead, so it keeps a volume; padded, it is then thicker than the hull.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+        Points whose convex hull is shrunk, metres.
+    margin : float
+        Metres.
+
+    Returns
+    -------
+    (m, 3) float
+        Vertices of the shrunk hull, metres.
+    """
+    hull = ConvexHull(points)
+    normals, offsets = hull.equations[:, :3], hull.equations[:, 3]  # inside: n . x + offset <= 0, |n| = 1
+    # The centre and radius of the largest ball inside (a linear program: maximise r with
+    # n . x + offset + r <= 0 for every face); it stays inside the shrunk hull.
+    ball = linprog([0.0, 0.0, 0.0, -1.0], A_ub=np.c_[normals, np.ones(len(normals))], b_ub=-offsets,
+                   bounds=[(None, None)] * 3 + [(0.0, None)]).x
+    depth = min(margin, ball[3] / 2)
+    corners = HalfspaceIntersection(np.c_[normals, offsets + depth], ball[:3]).intersections
+    return corners[ConvexHull(corners).vertices]
+
+
+def read_hulls(path):
+    """The hulls of a collision OBJ (one per ``o`` or ``g`` object): a list of (k, 3) float, file units."""
+    hulls = []
+    with open(path) as file:
+        for line in file:
+            if line.startswith(("o ", "g ")) or (line.startswith("v ") and not hulls):
+                hulls.append([])
+            if line.startswith("v "):
+                hulls[-1].append([float(x) for x in line.split()[1:4]])
+    return [np.array(h) for h in hulls if h]
+
+
+_SHRUNK = OrderedDict()
+
+
+def shrunk_hulls(model, margin):
+    """The model's collision hulls in metres, each shrunk by ``margin`` (m; 0: as they are);
+    cached per process by the collision file's path, size and modification time, the scale and
+    the margin."""
+    path = os.fspath(model.collision_file)
+    stat = os.stat(path)
+    key = (path, stat.st_size, stat.st_mtime_ns, model.scale, margin)
+    if key not in _SHRUNK:
+        _SHRUNK[key] = [shrink_hull(h * model.scale, margin) if margin else h * model.scale for h in read_hulls(path)]
+        while len(_SHRUNK) > HULL_CACHE_SIZE:
+            _SHRUNK.popitem(last=False)
+    return _SHRUNK[key]
+
+
+@contextlib.contextmanager
+def _hull_files(models, k, margin):
+    """Paths of OBJ files of each model's :func:`shrunk_hulls` (by ``margin``) in units of 1/k m,
+    while pybullet reads them."""
+    with tempfile.TemporaryDirectory(prefix="binsim-hulls-") as folder:
+        paths = []
+        for model in models:
+            lines, offset = [], 1
+            for i, points in enumerate(shrunk_hulls(model, margin)):
+                points = points * k
+                lines.append(f"o hull_{i}")
+                lines += [f"v {x:.17g} {y:.17g} {z:.17g}" for x, y, z in points]
+                lines += [f"f {a} {b} {c}" for a, b, c in ConvexHull(points).simplices + offset]
+                offset += len(points)
+            paths.append(os.path.join(folder, f"{len(paths)}.obj"))
+            with open(paths[-1], "w") as file:
+                file.write("\n".join(lines) + "\n")
+        yield paths
+
+
 def _pose_matrix(pos, quat):
     T = np.eye(4)
     T[:3, :3] = Rotation.from_quat(quat).as_matrix()
@@ -272,11 +365,16 @@ class _World:
 
     def __init__(self, physics_cfg):
         self.p = p = _connect()
-        p.setGravity(0, 0, -9.81)
+        exact = physics_cfg.get("exact_contact", False)
+        self.k = k = WORLD_SCALE if exact else 1.0  # physics units per metre: every length in and out goes through it
+        self.margin = 0.001 / k if exact else 0.0  # m, hulls are shrunk by
+        p.setGravity(0, 0, -9.81 * k)
+        # Bullet's contact breaking threshold stays 0.02 units (2 mm): scaled to 20 mm, stale
+        # contact points kept parts rocking until max_time.
         p.setPhysicsEngineParameter(fixedTimeStep=physics_cfg["timestep"],
                                     numSolverIterations=physics_cfg["solver_iterations"])
         self.shapes = {}
-        self.rolling = physics_cfg["rolling_friction"]
+        self.rolling = physics_cfg["rolling_friction"] * k  # a length: the torque is it times the normal force
         self.static = None
 
     def add_bin(self, bin_cfg, bin_mesh=None):
@@ -289,20 +387,24 @@ class _World:
             boxes[0] = ((ox, oy, depth), (0.0, 0.0, -depth / 2))
             shape = p.createCollisionShapeArray(
                 [p.GEOM_BOX] * len(boxes),
-                halfExtents=[[e / 2 for e in size] for size, _ in boxes],
-                collisionFramePositions=[list(c) for _, c in boxes])
+                halfExtents=[[e / 2 * self.k for e in size] for size, _ in boxes],
+                collisionFramePositions=[[x * self.k for x in c] for _, c in boxes])
         else:
             shape = p.createCollisionShape(
-                p.GEOM_MESH, vertices=bin_mesh.vertices.tolist(),
+                p.GEOM_MESH, vertices=(bin_mesh.vertices * self.k).tolist(),
                 indices=bin_mesh.faces.ravel().tolist(), flags=p.GEOM_FORCE_CONCAVE_TRIMESH)
         self._add_static(shape, bin_cfg["friction"])
+        if bin_mesh is not None and self.margin:
+            # A triangle mesh is padded by the margin too; its triangles cannot be shrunk.
+            p.changeDynamics(self.static, -1, collisionMargin=0.0)
 
     def add_table(self, table_cfg):
         """The table of ``table_cfg``: a box of ``size`` [x, y] and ``thickness``, top at z=0."""
         p = self.p
         (sx, sy), t = table_cfg["size"], table_cfg["thickness"]
-        shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=[sx / 2, sy / 2, t / 2],
-                                       collisionFramePosition=[0.0, 0.0, -t / 2])
+        k = self.k
+        shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=[sx / 2 * k, sy / 2 * k, t / 2 * k],
+                                       collisionFramePosition=[0.0, 0.0, -t / 2 * k])
         self._add_static(shape, table_cfg["friction"])
 
     def _add_static(self, shape, friction):
@@ -315,15 +417,15 @@ class _World:
             p = self.p
             if isinstance(spec, _Assembly):
                 models = [m for _, m, _ in spec.members]
-                shape = p.createCollisionShapeArray(
-                    [p.GEOM_MESH] * len(models), fileNames=[str(m.collision_file) for m in models],
-                    meshScales=[[m.scale] * 3 for m in models],
-                    collisionFramePositions=[T[:3, 3].tolist() for _, _, T in spec.members],
-                    collisionFrameOrientations=[_quat(T) for _, _, T in spec.members])
+                with _hull_files(models, self.k, self.margin) as files:
+                    shape = p.createCollisionShapeArray(
+                        [p.GEOM_MESH] * len(models), fileNames=files, meshScales=[[1.0] * 3] * len(models),
+                        collisionFramePositions=[(T[:3, 3] * self.k).tolist() for _, _, T in spec.members],
+                        collisionFrameOrientations=[_quat(T) for _, _, T in spec.members])
                 inertial = spec.inertial()
             else:
-                shape = p.createCollisionShape(p.GEOM_MESH, fileName=str(spec.collision_file),
-                                               meshScale=[spec.scale] * 3)
+                with _hull_files([spec], self.k, self.margin) as (file,):
+                    shape = p.createCollisionShape(p.GEOM_MESH, fileName=file)
                 inertial = inertial_frame(spec)
             # The spec is kept so that its id() is not reused by another while the world lives.
             self.shapes[id(spec)] = (shape, *inertial, spec)
@@ -337,12 +439,12 @@ class _World:
         # Plain rigid bodies, not pybullet's default one-link multibodies: a contact step costs
         # half as much without the Featherstone solver's per-contact Jacobians.
         body = p.createMultiBody(0.0 if static else mass, shape, basePosition=[0, 0, 0],
-                                 baseInertialFramePosition=T_mesh_com[:3, 3].tolist(),
+                                 baseInertialFramePosition=(T_mesh_com[:3, 3] * self.k).tolist(),
                                  baseInertialFrameOrientation=q.tolist(), useMaximalCoordinates=True)
         dynamics = dict(lateralFriction=spec.friction, rollingFriction=self.rolling, spinningFriction=self.rolling)
         if not static:
             # The mass must come along: pybullet sets a rigid body's inertia alone as NaN.
-            dynamics.update(mass=mass, localInertiaDiagonal=inertia.tolist())
+            dynamics.update(mass=mass, localInertiaDiagonal=(inertia * self.k**2).tolist())
         p.changeDynamics(body, -1, **dynamics)
         self.place(body, spec, T_world_mesh)
         return body
@@ -356,17 +458,21 @@ class _World:
     def place(self, body, spec, T_world_mesh):
         T_world_com = T_world_mesh @ self.shapes[id(spec)][3]
         self.p.resetBasePositionAndOrientation(
-            body, T_world_com[:3, 3].tolist(), Rotation.from_matrix(T_world_com[:3, :3]).as_quat().tolist())
+            body, (T_world_com[:3, 3] * self.k).tolist(), Rotation.from_matrix(T_world_com[:3, :3]).as_quat().tolist())
 
     def pose(self, body, spec):
         """Mesh-frame pose of a body (pybullet reports the centre-of-mass frame)."""
-        T_world_com = _pose_matrix(*self.p.getBasePositionAndOrientation(body))
+        pos, quat = self.p.getBasePositionAndOrientation(body)
+        T_world_com = _pose_matrix(np.divide(pos, self.k), quat)
         return T_world_com @ np.linalg.inv(self.shapes[id(spec)][3])
 
     def com(self, body):
-        return np.asarray(self.p.getBasePositionAndOrientation(body)[0])
+        """World centre of mass (3,) of a body, metres."""
+        return np.divide(self.p.getBasePositionAndOrientation(body)[0], self.k)
 
     def overlaps(self, body, clearance):
+        """Whether a body comes within ``clearance`` (m) of another."""
+        clearance = clearance * self.k
         lo, hi = self.p.getAABB(body)
         near = self.p.getOverlappingObjects(np.subtract(lo, clearance).tolist(),
                                             np.add(hi, clearance).tolist()) or []
@@ -408,7 +514,7 @@ class _World:
                     del moving[i]
                     continue
                 v, w = self.p.getBaseVelocity(bodies[i])
-                slow = np.linalg.norm(v) < physics_cfg["settle_linear"] and np.linalg.norm(w) < physics_cfg["settle_angular"]
+                slow = np.linalg.norm(v) / self.k < physics_cfg["settle_linear"] and np.linalg.norm(w) < physics_cfg["settle_angular"]
                 moving[i] = moving[i] + 1 if slow else 0
                 if freeze and moving[i] >= need:
                     bodies[i] = self.rebuild(bodies[i], specs[i], static=True)
@@ -418,18 +524,40 @@ class _World:
         return steps, not moving
 
 
-def spawn_pose(model, k_band, rng, lo, hi):
-    """A random pose above the bin; band ``k_band`` raises the volume as earlier bands fill up."""
-    r = model.diameter / 2
+def spawn_pose(com, radius, k_band, rng, lo, hi):
+    """A random pose above the bin, placed by the part's centre of mass, not its mesh origin.
+
+    The centre of mass is the point the part turns about, in the physics too, and the point
+    :func:`_inside` tests: sampled over the bin, it keeps a part whose mesh origin lies far from
+    its geometry over the bin as well, whatever the rotation.
+
+    Parameters
+    ----------
+    com : (3,) float
+        The part's centre of mass in its mesh frame, metres.
+    radius : float
+        Largest distance of a vertex from ``com``, metres: the part's margin from the walls
+        (within 0.9 of the half width) and the height of its centre above the rim.
+    k_band : int
+        Spawn band: each one raises the volume by ``radius`` as the lower ones fill up.
+    rng : numpy.random.Generator
+    lo, hi : (3,) float
+        Inner corners of the bin, metres.
+
+    Returns
+    -------
+    (4, 4) float
+        T_world_object, mesh frame.
+    """
     half = (hi[:2] - lo[:2]) / 2
-    margin = np.minimum(r, 0.9 * half)
+    margin = np.minimum(radius, 0.9 * half)
     centre = (hi[:2] + lo[:2]) / 2
     xy = rng.uniform(centre - half + margin, centre + half - margin)
-    z0 = hi[2] + r + k_band * r
-    z = rng.uniform(z0, z0 + 2 * r)
+    z0 = hi[2] + radius + k_band * radius
+    z = rng.uniform(z0, z0 + 2 * radius)
     T = np.eye(4)
     T[:3, :3] = Rotation.random(random_state=rng).as_matrix()
-    T[:3, 3] = [xy[0], xy[1], z]
+    T[:3, 3] = [xy[0], xy[1], z] - T[:3, :3] @ com
     return T
 
 
@@ -643,14 +771,16 @@ class Pile:
         world, lo, hi, physics = self._world, self._lo, self._hi, self._physics
         band = 0
         for i, model in enumerate(self._models):
-            T = spawn_pose(model, band, rng, lo, hi)
+            com = world.shape(model)[3][:3, 3]
+            radius = float(np.linalg.norm(model.mesh.vertices - com, axis=1).max())
+            T = spawn_pose(com, radius, band, rng, lo, hi)
             body = world.add(model, T)
             attempts = 0
             while world.overlaps(body, physics["spawn_clearance"]):
                 attempts += 1
                 if attempts % physics["max_spawn_attempts"] == 0:
                     band += 1
-                T = spawn_pose(model, band, rng, lo, hi)
+                T = spawn_pose(com, radius, band, rng, lo, hi)
                 world.place(body, model, T)
             self._register(i, model, body, T)
 
