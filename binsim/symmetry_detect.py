@@ -9,9 +9,11 @@ from scipy.optimize import minimize_scalar
 from scipy.spatial import ConvexHull, QhullError
 from scipy.spatial.distance import cdist
 
-# Largest deviation of a symmetry, as a fraction of the diameter (docs/symmetry.md: true
-# symmetries of the test parts deviate < 1e-4 D, faceting of a 32-gon cylinder 2.4e-3 D,
-# the nearest false candidates measured >= 1e-2 D).
+# Largest deviation of a symmetry, as a fraction of the diameter. Measured (docs/symmetry.md):
+# true symmetries of the built-in parts deviate <= 1e-4 D (the distance query's noise), the
+# faceting of a 24-gon cylinder turned by any angle 3e-3 D; single false rotations of the
+# neighbour order (25-fold on a 24-tooth gear) 1.8e-3..5e-3 D, which the group checks reject
+# (their powers reach 1e-2 D and more); every other false candidate measured >= 2e-2 D.
 DEFAULT_TOL = 0.005
 # Rotation orders tried about each candidate axis.
 DEFAULT_MAX_ORDER = 120
@@ -110,7 +112,7 @@ class _Surface:
     """A mesh centred and scaled to unit diameter, with its distance field and test points.
 
     Everything inside works in these normalised coordinates, so tolerances are fractions of the
-    diameter and open3d's float32 distances keep ~1e-7 relative precision.
+    diameter and open3d's float32 query works at unit scale whatever the mesh units.
     """
 
     def __init__(self, mesh, n_points=2048, seed=0):
@@ -206,31 +208,53 @@ def _snap_direction(u, candidates, test, limit, slack=2e-4, max_angle=3e-5):
     return best[1] if dev <= limit and dev <= test(u) + slack else u
 
 
-def _rotation_order(surf, axis, tol, max_order):
+def _rotation_order(surf, axis, tol, max_order, round_plane=True):
     """``"continuous"``, or the largest n (1 when none) whose rotations by 2 pi k / n about ``axis``
-    through the centre all pass."""
+    through the centre all pass.
+
+    Without ``round_plane`` (the two other moments differ) only n = 2 is possible: an n >= 3 fold
+    rotation would make them equal.
+    """
     zero = np.zeros(3)
+    if not round_plane:
+        return 2 if surf.passes(_rotation(axis, math.pi), zero, tol) else 1
     if all(surf.passes(_rotation(axis, a), zero, tol) for a in CONTINUOUS_ANGLES):
         return "continuous"
-    passed = {k for k in range(2, max_order + 1) if surf.passes(_rotation(axis, 2 * math.pi / k), zero, tol, final=False)}
-    if not passed:
-        return 1
+    passed = {k for k in range(2, max_order + 1)
+              if surf.passes(_rotation(axis, 2 * math.pi / k), zero, tol, final=False)}
+    # Past n_max, a turn by 2 pi / n moves no point by more than tol / 2 and passes trivially.
+    pts = surf.check
+    r_max = float(np.linalg.norm(pts - np.outer(pts @ axis, axis), axis=1).max())
+    n_max = min(8 * max_order, int(math.pi * r_max / tol))
+
+    def whole(n):
+        """Whether C_n passes: its generator in full, its powers on the screening points (a
+        small error of the generator adds up in them)."""
+        return (surf.passes(_rotation(axis, 2 * math.pi / n), zero, tol)
+                and all(surf.passes(_rotation(axis, 2 * math.pi * j / n), zero, tol, final=False)
+                        for j in range(2, n // 2 + 1)))
+
     # A true C_n passes exactly the divisors of n; the lcm recovers orders above max_order.
     candidates = sorted(passed, reverse=True)
-    lcm = math.lcm(*passed)
-    if lcm not in passed and lcm <= 8 * max_order:
+    lcm = math.lcm(*passed) if passed else 1
+    if lcm not in passed and lcm <= n_max:
         candidates.insert(0, lcm)
+    order = 1
     for n in candidates:
         divisors = [d for d in range(2, min(n, max_order) + 1) if n % d == 0 and d != n]
         if any(d not in passed for d in divisors):
             continue  # a near miss: e.g. 25-fold on a 24-tooth gear fails its 5-fold
-        if not surf.passes(_rotation(axis, 2 * math.pi / n), zero, tol):
-            continue
-        # Powers on the screening points: a small error of the generator would add up in them.
-        if all(surf.passes(_rotation(axis, 2 * math.pi * j / n), zero, tol, final=False)
-               for j in range(2, n // 2 + 1)):
-            return n
-    return 1
+        if whole(n):
+            order = n
+            break
+    # Multiples above max_order (a 130-tooth gear passes 65, and near misses hide the lcm).
+    m = 2
+    while order > 1 and m * order <= n_max:
+        if m * order > max_order and whole(m * order):
+            order, m = m * order, 2
+        else:
+            m += 1
+    return order
 
 
 def _find_flip(surf, axis, order, prefer, tol):
@@ -411,7 +435,7 @@ def detect_symmetries(mesh, tol=DEFAULT_TOL, max_order=DEFAULT_MAX_ORDER, n_poin
 
     orders = []
     for i, a in enumerate(axes):
-        order = _rotation_order(surf, a, tol, max_order)
+        order = _rotation_order(surf, a, tol, max_order, round_plane=i >= 3 or plane_degenerate[i])
         if order != 1:
             # Exact coordinate axes for CAD parts: keep the snap only if it deviates no more.
             probe = CONTINUOUS_ANGLES[0] if order == "continuous" else 2 * math.pi / order
@@ -442,7 +466,10 @@ def detect_symmetries(mesh, tol=DEFAULT_TOL, max_order=DEFAULT_MAX_ORDER, n_poin
             u = _snap_direction(u, [c for c in perp if np.linalg.norm(c) > 0.1],
                                 lambda d: surf.deviation(_rotation(d, math.pi), zero, surf.check), tol)
             generators.append(_rotation(u, math.pi))
-    group = _verified_group(surf, generators, tol)
+    # Finite rotation groups are C_n, D_n, and those of the tetrahedron (12), cube (24) and
+    # icosahedron (60): none larger than 2 n for the largest order n found.
+    largest = max([o for o in orders if o != 1], default=1)
+    group = _verified_group(surf, generators, tol, limit=max(120, 2 * largest))
     primary = max(zip(axes, orders), key=lambda ao: 0 if ao[1] == 1 else ao[1])[0]
     primary = primary if primary[np.argmax(np.abs(primary))] > 0 else -primary  # +z rather than -z
     return _as_sidecar(surf, _ordered(group[1:], primary), [])
@@ -456,7 +483,7 @@ def _other_principal(axes, a):
     return None
 
 
-def _verified_group(surf, generators, tol):
+def _verified_group(surf, generators, tol, limit):
     """Closure of ``generators`` with every element checked; a generator whose closure fails is dropped.
 
     An element whose subadditive bound (:func:`_closure`) is within ``tol`` needs only the
@@ -466,7 +493,7 @@ def _verified_group(surf, generators, tol):
     gens = list(generators)
     while gens:
         devs = [surf.deviation(g, zero, surf.check) for g in gens]
-        closed = _closure(gens, devs)
+        closed = _closure(gens, devs, limit)
         if closed is not None:
             group, bounds = closed
             if all(surf.passes(g, zero, tol, final=b > tol) for g, b in zip(group[1:], bounds[1:])):
@@ -577,7 +604,8 @@ def verify_symmetries(mesh, symmetries, tol=DEFAULT_TOL, n_points=2048, seed=0):
     # other entries are their products, proven by the subadditive bound (see _closure) at the
     # cost of the screening points only: 2 full checks instead of 79 for large_gear.
     checked, devs, closed = [], [], None
-    for i, m in enumerate(symmetries.get("discrete") or []):
+    discrete = symmetries.get("discrete") or []
+    for i, m in enumerate(discrete):
         label = f"symmetries.discrete[{i}]"
         R, t = surf.to_normalised(m)
         screen = surf.deviation(R, t, surf.screen)
@@ -593,7 +621,7 @@ def verify_symmetries(mesh, symmetries, tol=DEFAULT_TOL, n_points=2048, seed=0):
         if dev <= tol:
             checked.append(T)
             devs.append(dev)
-            closed = _closure(checked, devs)
+            closed = _closure(checked, devs, limit=max(240, len(discrete) + 1))
     for i, c in enumerate(symmetries.get("continuous") or []):
         axis = _unit(c["axis"])
         offset = np.asarray(c.get("offset", [0.0, 0.0, 0.0]), dtype=float)
