@@ -17,7 +17,7 @@ from binsim.units import pose_from_bop
 from binsim.generate import generate, make_setup
 from binsim.objects import load_object
 from conftest import point_mesh_distances, tiny_config
-from evaluate import report, results, runs
+from evaluate import bench, report, results, runs, score
 from evaluate.estimators.preprocess import crop_scene
 from evaluate.cli import main as bench_main
 from evaluate.estimators import estimator_params
@@ -363,3 +363,76 @@ def test_test_targets_count_only_instances_at_least_10_percent_visible(tmp_path)
         visib = [data[i].visib_fract for i in range(len(data))]
     assert any((v < 0.1).any() for v in visib)  # the case this test is about
     assert {(t["scene_id"], t["inst_count"]) for t in targets} == {(i, int((v >= 0.1).sum())) for i, v in enumerate(visib)}
+
+
+def test_bop19_scores_equal_bop_toolkits_on_the_reference_export(tmp_path):
+    """tests/bop_toolkit_reference.json: bop_toolkit's eval_bop19_pose on this export and these hypotheses."""
+    import bop_toolkit_reference as ref
+
+    stored = _json(ref.REFERENCE)
+    h5, root, csv = ref.make_case(tmp_path)
+    assert ref.scene_gt_digest(root) == stored["scene_gt_sha256"], (
+        "the regenerated export is not the one bop_toolkit scored (did generation change?): rerun "
+        "python tests/bop_toolkit_reference.py BOP_TOOLKIT PYTHON")
+    summary = bench.score_results(root, {"ref": csv})
+    ours, theirs = summary["variants"]["ref"]["bop19"], stored["scores"]
+    assert ours["ar_mssd"] == pytest.approx(theirs["bop19_average_recall_mssd"], abs=1e-6)
+    assert ours["ar_mspd"] == pytest.approx(theirs["bop19_average_recall_mspd"], abs=1e-6)
+    # bop_toolkit's renderer draws about half a pixel up and to the left of binsim's pixel convention.
+    assert ours["ar_vsd"] == pytest.approx(theirs["bop19_average_recall_vsd"], abs=0.01)
+    assert 0.2 < ours["ar_mssd"] < 0.95 and 0.2 < ours["ar_vsd"] < 0.95  # the hypotheses span the thresholds
+    # The .h5 scores as its export does.
+    assert bench.score_results(h5, {"ref": csv})["variants"]["ref"]["bop19"] == ours
+    # Every pair bop_toolkit computed, to rounding: MSSD on the mesh vertices, MSPD at 640 px width.
+    with dataset.open(root) as data:
+        ids, images = results.dataset_ids(data)
+        hyps = results.read_hypotheses(csv, ids, {im: i for i, im in enumerate(images)})
+        tables = score.object_tables(data.objects)
+        recs = {(i, ids[r["object"]]): (r, [k for k, g in enumerate(data[i].gt_object) if g == r["object"]])
+                for i in range(len(data)) for r in score.scene_records(data[i], hyps.get(i, []), tables)}
+    checked = 0
+    for kind, limit in (("mssd", "mssd_max"), ("mspd", "mspd_max")):
+        for scene_id, im_id, obj_id, est_id, errors in stored["errors"][kind]:
+            rec, gt_rows = recs[(images.index((scene_id, im_id)), obj_id)]
+            row = list(rec["bop_top"]).index(est_id)
+            for gt_id, theirs_e in errors.items():
+                mine = (rec["mssd"][est_id] if kind == "mssd" else rec["mspd"][row])[gt_rows.index(int(gt_id))]
+                if theirs_e is not None and theirs_e < rec[limit]:
+                    assert mine == pytest.approx(theirs_e, rel=1e-6, abs=1e-9)
+                    checked += 1
+                else:
+                    assert np.isinf(mine)
+    assert checked >= 15
+
+
+@pytest.mark.parametrize("count, bin_inner", [((3, 3), None), ((30, 30), "[0.3, 0.25, 0.2]")])
+def test_exact_ground_truth_scores_one_on_every_metric(tmp_path, count, bin_inner):
+    """Also in a crowded bin, where parts less than 10 % visible are no BOP targets. As bop_toolkit's
+    create_pose_results_file_from_gt.py with --min_visib_gt 0.1: the targets' poses, score 1; or every
+    instance's pose scored by its visibility (BOP keeps the n best-scored per image and object)."""
+    sets = ["seed=2"] + ([f"bin.inner={bin_inner}"] if bin_inner else [])
+    setup = make_setup(tiny_config(*sets, count=count), [load_object("conrod", n_points=300)])
+    generate(setup, tmp_path / "c.h5", 1)
+    with dataset.open(tmp_path / "c.h5") as data:
+        s, ids = data[0], data.obj_ids
+        rows = [{"scene_id": 0, "im_id": 0, "obj_id": ids[o], "score": 1.0, "T": T, "time": 1.0}
+                for o, T, v in zip(s.gt_object, s.gt_T_camera_object, s.visib_fract) if v >= 0.1]
+        ranked = [{"scene_id": 0, "im_id": 0, "obj_id": ids[o], "score": float(v), "T": T, "time": 1.0}
+                  for o, T, v in zip(s.gt_object, s.gt_T_camera_object, s.visib_fract)]
+        hidden = int((s.visib_fract < 0.1).sum())
+    assert hidden > 0 if bin_inner else hidden == 0
+    results.write_bop_csv(tmp_path / "gt_c-test.csv", rows)
+    results.write_bop_csv(tmp_path / "ranked_c-test.csv", ranked)
+    summary = bench.score_results(tmp_path / "c.h5", {"gt": tmp_path / "gt_c-test.csv",
+                                                      "ranked": tmp_path / "ranked_c-test.csv"})
+    for r in summary["variants"].values():
+        assert r["bop19"] == {"ar_vsd": 1.0, "ar_mssd": 1.0, "ar_mspd": 1.0, "ar": 1.0}
+        assert [r["objects"]["conrod"][k] for k in ("top1", "total", "total_greedy", "ar")] == [1.0] * 4
+
+
+def test_export_writes_the_bop_toolkit_registration(exported):
+    _, root = exported
+    entry = (root / bop_write.ENTRY).read_text()
+    assert '"mixed": [1, 2],' in entry and 'elif dataset_name == "mixed":' in entry
+    assert 'p["im_size"] = (320, 256)' in entry and '"mixed": 15,' in entry
+    assert bop_write.bop_name("my_bin-2") == "mybin2"
