@@ -62,7 +62,7 @@ def _parser():
                    help="binsim dataset (.h5) or BOP dataset directory (root or split folder)")
     s.add_argument("--config", type=Path, help="bench config YAML for the operating point")
     s.add_argument("--workers", type=int, help="scoring processes, one CPU each (default 1)")
-    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.add_argument("--quiet", action="store_true", help="no progress bar (there is none when stderr is not a terminal)")
 
     sub.add_parser("list", help="list the available estimators and change-inference methods")
 
@@ -214,7 +214,7 @@ def cmd_score(args):
 
     def progress(n, total):
         if not bars:
-            bars.append(tqdm(total=total, unit="scene", desc="score", disable=args.quiet))
+            bars.append(tqdm(total=total, unit="scene", desc="score", disable=True if args.quiet else None))
         bars[0].update(n)
 
     try:

@@ -1,4 +1,4 @@
-"""Scoring pose hypotheses per scene, and top-1 recall, total recall, recall curves and BOP 2019 average recalls over scenes.
+"""Scoring pose hypotheses per scene; top-1 and total recall, recall curves and BOP 2019 average recalls over scenes.
 
 Translation thresholds are in the unit of ``t``; the operating point's (40 mm) and the
 curves' (0-100) assume millimetres, so pass ``t``, model points, ``diameter`` and symmetries

@@ -158,7 +158,7 @@ def main(toolkit, python):
             "bop_toolkit_commit": commit.stdout.strip() or os.environ.get("BOP_TOOLKIT_COMMIT", "unknown"),
             "command": " ".join(["python", "scripts/eval_bop19_pose.py", *command[2:]]),
             "renderer": "bop_toolkit's vispy renderer, EGL surfaceless (Mesa llvmpipe)",
-            "dataset": GENERATE + f"; hypotheses: tests/bop_toolkit_reference.py write_hypotheses, seed 0",
+            "dataset": GENERATE + "; hypotheses: tests/bop_toolkit_reference.py write_hypotheses, seed 0",
             "registered": "the lines of the export's bop_toolkit_dataset_params.txt (register())",
         },
         "scene_gt_sha256": scene_gt_digest(root),
