@@ -234,23 +234,21 @@ def _rotation_order(surf, axis, tol, max_order, round_plane=True):
                 and all(surf.passes(_rotation(axis, 2 * math.pi * j / n), zero, tol, final=False)
                         for j in range(2, n // 2 + 1)))
 
-    # A true C_n passes exactly the divisors of n; the lcm recovers orders above max_order.
+    def divisors_pass(n):
+        """A true C_n passes exactly the divisors of n: a near miss (25-fold on a 24-tooth gear)
+        fails one of them (5-fold), cheaply, on the screening points."""
+        return all(d in passed for d in range(2, min(n - 1, max_order) + 1) if n % d == 0)
+
+    # The lcm recovers orders above max_order.
     candidates = sorted(passed, reverse=True)
     lcm = math.lcm(*passed) if passed else 1
     if lcm not in passed and lcm <= n_max:
         candidates.insert(0, lcm)
-    order = 1
-    for n in candidates:
-        divisors = [d for d in range(2, min(n, max_order) + 1) if n % d == 0 and d != n]
-        if any(d not in passed for d in divisors):
-            continue  # a near miss: e.g. 25-fold on a 24-tooth gear fails its 5-fold
-        if whole(n):
-            order = n
-            break
+    order = next((n for n in candidates if divisors_pass(n) and whole(n)), 1)
     # Multiples above max_order (a 130-tooth gear passes 65, and near misses hide the lcm).
     m = 2
     while order > 1 and m * order <= n_max:
-        if m * order > max_order and whole(m * order):
+        if m * order > max_order and divisors_pass(m * order) and whole(m * order):
             order, m = m * order, 2
         else:
             m += 1
@@ -319,8 +317,9 @@ def _closure(generators, costs=None, limit=240):
         for i in frontier:
             for S, cost in zip(generators, costs):
                 h = S @ group[i]
-                # Elements of a finite group of order <= 240 differ by far more than 1e-3; a
-                # looser match absorbs the rounding of generators found by minimisation.
+                # Elements of a finite group of the orders handled here (n up to ~1000) differ
+                # by far more than 1e-3; a looser match absorbs the rounding of generators
+                # found by minimisation.
                 if np.abs(np.asarray(group) - h).max(axis=(1, 2)).min() >= 1e-3:
                     group.append(h)
                     bounds.append(bounds[i] + cost)
@@ -360,9 +359,19 @@ def _zero(x, eps):
 
 
 def _candidate_axes(surf):
-    """Principal axes of the surface moments, and for a moment matrix with three (nearly) equal
-    eigenvalues (cube-like) also the dominant face-normal directions and the directions to the
-    farthest vertices. Returns ((3,) unit axes, (3,) eigenvalues, degenerate-plane flags)."""
+    """Candidate symmetry axes through the surface centroid.
+
+    Returns
+    -------
+    axes : list of (3,) float
+        The principal axes of the surface moments (first three), and for three (nearly) equal
+        moments (cube-like) also the dominant face-normal directions and the directions to the
+        farthest vertices.
+    plane_degenerate : list of 3 bool
+        Per principal axis: whether the other two moments are (nearly) equal.
+    spherical : bool
+        All three are.
+    """
     w, V = np.linalg.eigh(surf.moments)
     axes = [V[:, i] for i in range(3)]
     gap = lambda i, j: abs(w[i] - w[j]) / max(w.max(), 1e-300)
@@ -400,10 +409,11 @@ def detect_symmetries(mesh, tol=DEFAULT_TOL, max_order=DEFAULT_MAX_ORDER, n_poin
 
     Candidate axes through the surface centroid are the principal axes of the area-weighted
     surface moments (plus face-normal and vertex directions when all three moments are equal);
-    each is tested as a continuous axis and for n-fold rotations, and flips (180 degrees) are
-    searched perpendicular to every axis with a rotation or a degenerate moment plane. A
-    candidate is kept only when the mesh it maps to lies on the original within ``tol`` times
-    the diameter, both ways, at every test point (see :func:`symmetry_deviation`).
+    each is tested as a continuous axis and for n-fold rotations, flips (180 degrees) are
+    searched in every plane of equal moments, and the group they generate is checked element by
+    element. A candidate is kept only when the mesh it maps to lies on the original within
+    ``tol`` times the diameter, both ways, at every test point (see :func:`symmetry_deviation`).
+    docs/symmetry.md has the method, the measurements behind the tolerance and the limits.
 
     Parameters
     ----------
@@ -413,7 +423,7 @@ def detect_symmetries(mesh, tol=DEFAULT_TOL, max_order=DEFAULT_MAX_ORDER, n_poin
         Largest accepted deviation, a fraction of the diameter (largest vertex distance).
     max_order : int
         Largest rotation order tried directly about an axis (higher ones are found as the lcm
-        of passing divisors, and near-continuous ones as continuous).
+        of passing orders or as multiples of a found one; near-continuous ones as continuous).
     n_points : int
         Surface samples of the final check (plus up to 10000 vertices); a quarter as many screen.
     seed : int
@@ -531,7 +541,7 @@ def _as_sidecar(surf, rotations, continuous_axes):
         a = _unit(a)
         if a[np.argmax(np.abs(a))] < 0:
             a = -a  # the same axis; positive dominant component reads better
-        a = _clean(a) + 0.0  # + 0.0: no negative zeros
+        a = _clean(a)
         point = centre - (centre @ a) * a  # the axis point nearest the origin
         continuous.append({"axis": a.tolist(), "offset": _zero(point, 1e-9 * D).tolist()})
     return {"discrete": discrete, "continuous": continuous}
@@ -645,6 +655,45 @@ def _composed_bound(T, closed):
     miss = np.linalg.norm(diff[:, :3, :3], axis=(1, 2)) + np.linalg.norm(diff[:, :3, 3], axis=1)
     k = int(np.argmin(miss))
     return bounds[k] + miss[k] if miss[k] < 1e-3 else None
+
+
+def describe(symmetries, digits=3):
+    """One line naming a ``symmetries`` dict's group, for notices.
+
+    Parameters
+    ----------
+    symmetries : dict
+        The sidecar form.
+    digits : int
+        Decimals of the axis printed.
+
+    Returns
+    -------
+    str
+        E.g. ``"none"``, ``"continuous about [0, 0, 1] with a flip"``, ``"36 rotations:
+        18-fold about [0, 0, 1] and 18 flips"``.
+    """
+    def vec(v):
+        return "[" + ", ".join(_number(round(float(x), digits) + 0.0, 12) for x in v) + "]"
+
+    discrete = [np.asarray(m, dtype=float).reshape(4, 4)[:3, :3] for m in symmetries.get("discrete") or []]
+    continuous = symmetries.get("continuous") or []
+    if continuous:
+        axes = " and ".join(vec(_unit(c["axis"])) for c in continuous)
+        flips = {0: "", 1: " with a flip"}.get(len(discrete), f" with {len(discrete)} discrete")
+        return f"continuous about {axes}{flips}"
+    if not discrete:
+        return "none"
+    # The largest cyclic subgroup: elements sharing one axis (either sense), plus the identity.
+    turns = [_axis_angle(R) for R in discrete]
+    best_axis, best_n = None, 1
+    for axis, _ in turns:
+        n = 1 + sum(abs(axis @ b) > 1 - 1e-6 for b, _ in turns)
+        if n > best_n:
+            best_axis, best_n = axis if axis[np.argmax(np.abs(axis))] > 0 else -axis, n
+    flips = sum(angle > math.pi - 1e-6 and abs(axis @ best_axis) < 1e-6 for axis, angle in turns)
+    text = f"{len(discrete) + 1} rotations: {best_n}-fold about {vec(best_axis)}"
+    return text + (f" and {flips} flip{'s' if flips > 1 else ''}" if flips else "")
 
 
 # --- sidecar text --------------------------------------------------------------------------

@@ -313,3 +313,11 @@ def test_to_yaml_round_trips_and_snaps():
     back = parse_symmetries(yaml.safe_load(text)["symmetries"], "yaml")
     np.testing.assert_allclose(back["discrete"][1], sym["discrete"][1], atol=1e-11)
     assert sd.to_yaml({"discrete": [], "continuous": []}) == "symmetries:\n  discrete: []\n  continuous: []\n"
+
+
+def test_describe_names_the_group():
+    assert sd.describe({"discrete": [], "continuous": []}) == "none"
+    assert sd.describe(sidecar_symmetries("pipe")) == "continuous about [0, 0, 1] with a flip"
+    assert sd.describe(sidecar_symmetries("small_gear")) == "36 rotations: 18-fold about [0, 0, 1] and 18 flips"
+    assert sd.describe(sidecar_symmetries("brake_disc")) == "5 rotations: 5-fold about [0, 0, 1]"
+    assert sd.describe(sidecar_symmetries("conrod")) == "2 rotations: 2-fold about [1, 0, 0]"
