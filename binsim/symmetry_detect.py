@@ -374,7 +374,7 @@ def _candidate_axes(surf):
     """
     w, V = np.linalg.eigh(surf.moments)
     axes = [V[:, i] for i in range(3)]
-    gap = lambda i, j: abs(w[i] - w[j]) / max(w.max(), 1e-300)
+    gap = lambda i, j: abs(w[i] - w[j]) / max(w[i], w[j], 1e-300)  # relative to the pair: thin rods too
     # The plane perpendicular to axis i has arbitrary principal axes when the other two are equal.
     plane_degenerate = [gap(*[j for j in range(3) if j != i]) < _DEGENERATE for i in range(3)]
     spherical = all(plane_degenerate)
