@@ -222,7 +222,7 @@ def _rotation_order(surf, axis, tol, max_order, round_plane=True):
         return "continuous"
     passed = {k for k in range(2, max_order + 1)
               if surf.passes(_rotation(axis, 2 * math.pi / k), zero, tol, final=False)}
-    # Past n_max, a turn by 2 pi / n moves no point by more than tol / 2 and passes trivially.
+    # Past n_max, a turn by 2 pi / n moves no point by more than 2 tol: too little to tell apart.
     pts = surf.check
     r_max = float(np.linalg.norm(pts - np.outer(pts @ axis, axis), axis=1).max())
     n_max = min(8 * max_order, int(math.pi * r_max / tol))
