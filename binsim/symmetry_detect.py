@@ -3,7 +3,6 @@
 import math
 
 import numpy as np
-import open3d as o3d
 import trimesh
 from scipy.optimize import minimize_scalar
 from scipy.spatial import ConvexHull, QhullError
@@ -116,6 +115,9 @@ class _Surface:
     """
 
     def __init__(self, mesh, n_points=2048, seed=0):
+        import open3d as o3d  # here, not at the top: its import takes ~2 s and the module is imported eagerly
+
+        self._tensor = o3d.core.Tensor
         v, f = _mesh_arrays(mesh)
         used = np.unique(f)
         self.diameter = _diameter(v[used])
@@ -153,7 +155,7 @@ class _Surface:
         self.screen = sample(max(n_points // 4, _FIRST))
         # Final check: more samples plus the vertices, which catch small features (holes, keyways,
         # chamfers) where CAD tessellation puts many vertices on little area.
-        verts = self.vertices[used]
+        verts = self.used_vertices = self.vertices[used]
         if len(verts) > _MAX_VERTICES:
             verts = verts[rng.choice(len(verts), size=_MAX_VERTICES, replace=False)]
         self.check = np.concatenate([sample(n_points), verts])
@@ -166,7 +168,7 @@ class _Surface:
         return R, t
 
     def _distance(self, pts):
-        return self.scene.compute_distance(o3d.core.Tensor(pts.astype(np.float32))).numpy()
+        return self.scene.compute_distance(self._tensor(pts.astype(np.float32))).numpy()
 
     def deviation(self, R, t, pts):
         """Largest distance of ``pts`` mapped by (R, t) and by its inverse to the surface (normalised)."""
@@ -393,10 +395,11 @@ def _candidate_axes(surf):
             # The bin's area-weighted mean normal, exact for a planar face (the bin is only a key).
             members = inverse == k
             extra.append(_unit((surf.face_area[ok][members, None] * n[members]).sum(axis=0)))
-        r = np.linalg.norm(surf.vertices, axis=1)
+        verts = surf.used_vertices
+        r = np.linalg.norm(verts, axis=1)
         for i in np.argsort(r)[::-1][:8]:
             if r[i] > 1e-6:
-                extra.append(surf.vertices[i] / r[i])
+                extra.append(verts[i] / r[i])
     unique = []
     for a in axes + extra:
         if not any(abs(a @ b) > 1 - 1e-8 for b in unique):
