@@ -39,7 +39,8 @@ def _parser():
                    help="sequence: after the first frame, N changes (pick, assemble, none; sequence.changes), "
                         "each settled and shot again (default 0)")
     g.add_argument("--captures", type=int, metavar="K", help="noisy captures of every state (default 1)")
-    g.add_argument("--units", choices=["m", "mm", "cm", "inch"], help="unit of a mesh given without sidecar")
+    g.add_argument("--units", choices=["m", "mm", "cm", "inch"],
+                   help="unit of a mesh file (needed without a sidecar; overrides the sidecar's units)")
     g.add_argument("--ply", type=Path, metavar="DIR", help="also write each scene cloud as PLY into DIR")
     g.add_argument("--resume", action="store_true",
                    help="finish an interrupted run (same objects, config, seed, --scenes)")
@@ -50,7 +51,14 @@ def _parser():
 
     o = sub.add_parser("objects", help="list the built-in parts (or describe given ones)")
     o.add_argument("--object", action="append", metavar="PART", help="describe this part instead")
-    o.add_argument("--units", choices=["m", "mm", "cm", "inch"], help="unit of a mesh given without sidecar")
+    o.add_argument("--units", choices=["m", "mm", "cm", "inch"],
+                   help="unit of a mesh file (needed without a sidecar; overrides the sidecar's units)")
+    o.add_argument("--detect-symmetries", action="store_true",
+                   help="detect the given parts' symmetries from their meshes and print them as sidecar YAML")
+    o.add_argument("--write-sidecar", action="store_true",
+                   help="with --detect-symmetries: write them into <mesh>.yaml beside a bare mesh")
+    o.add_argument("--simplify", type=int, metavar="N",
+                   help="write a copy of each given mesh decimated to N triangles, <mesh>-<N>.<suffix> beside it")
 
     b = sub.add_parser("build-cad", help="rebuild the parametric built-in parts into cad/")
     b.add_argument("out_dir", nargs="?", type=Path, help="output folder (default: the repository's cad/)")
@@ -93,18 +101,64 @@ _GROUP_TITLES = {"thesis": "thesis parts (Lef 2019)", "gearset": "Siemens gear s
 def cmd_objects(args):
     from .objects import builtin_groups, load_object
 
+    if (args.detect_symmetries or args.write_sidecar) and not args.object:
+        raise UsageError("--detect-symmetries: give the parts with --object")
+    if args.write_sidecar and not args.detect_symmetries:
+        raise UsageError("--write-sidecar: only with --detect-symmetries")
+    if args.simplify is not None and (not args.object or args.simplify < 4):
+        raise UsageError(f"--simplify {args.simplify}: give the meshes with --object, and at least 4 triangles")
     groups = {"given": args.object} if args.object else builtin_groups()
     for title, names in groups.items():
-        models = [load_object(name, units=args.units, n_points=16) for name in names]
+        models = [load_object(name, units=args.units, n_points=16, detect=not args.detect_symmetries)
+                  for name in names]
+        if args.detect_symmetries:
+            _detect_symmetries(models, args)
+            return
         if not args.object:
             print(f"{_GROUP_TITLES.get(title, title)} (--object {'NAME' if title == 'thesis' else title + ' or NAME'}):")
-        print(f"  {'part':<14} {'diameter mm':>11} {'triangles':>9} {'max/scene':>9}  symmetries")
+        print(f"  {'part':<14} {'size m (x y z)':>20} {'diameter mm':>11} {'triangles':>9} {'max/scene':>9}  "
+              "symmetries")
         for m in models:
             mounts = f"; mounts onto {', '.join(a['onto'] for a in m.assemblies)}" if m.assemblies else ""
-            print(f"  {m.name:<14} {m.diameter * 1000:>11.1f} {len(m.mesh.faces):>9} {m.max_count:>9}  "
+            size = " ".join(f"{v:.3f}" for v in m.mesh.extents)
+            print(f"  {m.name:<14} {size:>20} {m.diameter * 1000:>11.1f} {len(m.mesh.faces):>9} {m.max_count:>9}  "
                   f"{_describe_symmetries(m.symmetries)}{mounts}")
             for note in m.notes:
                 print(f"  {'':<14} note: {note}")
+        if args.simplify is not None:
+            _simplify(models, args.simplify)
+
+
+def _detect_symmetries(models, args):
+    import yaml
+
+    from .objects import scale_symmetries
+    from .symmetry_detect import describe, detect_symmetries, to_yaml
+
+    for m in models:
+        found = scale_symmetries(detect_symmetries(m.mesh), 1.0 / m.scale)  # the sidecar is in file units
+        print(f"# {m.name}: {describe(found)}\n{to_yaml(found)}", end="")
+        if args.write_sidecar:
+            sidecar = m.source_path.with_suffix(".yaml")
+            if sidecar.exists():
+                raise UsageError(f"--write-sidecar: {sidecar} exists; add the symmetries above to it by hand")
+            sidecar.write_text(f"# Written by binsim objects --detect-symmetries\n"
+                               + yaml.safe_dump({"name": m.name, "mesh": m.source_path.name, "units": m.units_in},
+                                                sort_keys=False)
+                               + to_yaml(found))
+            print(f"wrote {sidecar}")
+
+
+def _simplify(models, n):
+    from .objects import read_mesh, simplify
+
+    for m in models:
+        path = m.source_path
+        out = path.with_name(f"{path.stem}-{n}{path.suffix}")
+        small = simplify(read_mesh(path), n)
+        small.export(out)
+        print(f"wrote {out}: {len(small.faces):,} triangles (units of {path.name}); give it to --object "
+              f"with the same --units or a sidecar")
 
 
 def _describe_workers(workers, executor):
@@ -161,6 +215,8 @@ def cmd_generate(args):
     print(f"wrote {out} ({stats['size_bytes'] / 1e6:.1f} MB): {args.scenes} scene{'s' * (args.scenes != 1)}"
           + (f" ({stats['resumed']} from the interrupted run)" if stats["resumed"] else ""))
     if stats["scenes"]:
+        sizes = ", ".join(f"{m.name} {' x '.join(f'{v:.3f}' for v in m.mesh.extents)} m" for m in setup.models)
+        print(f"  part size        {sizes}")
         print(f"  parts per scene  {parts.mean():.1f} (min {parts.min()}, max {parts.max()}); "
               f"{stats['dropped']} dropped outside the {'table' if setup.config['layout']['type'] == 'table' else 'bin'}"
               + (f"; {stats['unsettled']} scenes hit physics.max_time" if stats["unsettled"] else ""))
@@ -169,6 +225,13 @@ def cmd_generate(args):
             captures = setup.config["sequence"]["captures"]
             print(f"  frames           {stats['frames']} states ({changes}), {captures} capture"
                   f"{'s' * (captures != 1)} each")
+        for key, what in (("mostly_dropped", "more parts fell outside than stayed"),
+                          ("none_visible", "no part is at least 10% visible")):
+            if stats[key]:
+                shown = ", ".join(map(str, sorted(stats[key])[:5])) + (", ..." if len(stats[key]) > 5 else "")
+                logging.getLogger("binsim").warning("scenes %s (%d of %d): %s; check the parts' size and units "
+                                                    "(binsim objects), the bin and the camera", shown,
+                                                    len(stats[key]), stats["scenes"], what)
         vis = np.array(stats["visib"] or [0.0])
         print(f"  visibility       mean {vis.mean():.2f}; {np.mean(vis >= 0.1) * 100:.0f}% of parts >= 0.1")
         print(f"  seconds/scene    {(stats['physics'] + stats['render'] + stats['write']) / n:.2f} "

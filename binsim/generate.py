@@ -81,12 +81,41 @@ def prepare(objects, config_file=None, sets=(), seed=None, sensor=None, units=No
     names = [m.name for m in models]
     if len(set(names)) != len(names):
         raise UsageError(f"--object: parts must have distinct names, got {names}")
+    for m in models:
+        for note in m.notes:
+            log.warning("%s: %s", m.name, note)
+    _check_fit(cfg, models)
     _cap_count(cfg, models)
     return make_setup(cfg, models)
 
 
 # Random close packing of convex bodies fills about 0.6 of a volume; a pile in a bin fills less.
 PACKING = 0.6
+
+
+# A part less visible than this is not a target (BOP's and the thesis' threshold).
+MIN_VISIBLE = 0.1
+
+
+def _check_fit(cfg, models):
+    """Refuse a part that cannot enter the bin's opening (or the table's layout area); warn if it can only stand in it.
+
+    A unit off by 10x (a mm file read in cm) makes such parts; they fall outside and the
+    scenes come out nearly empty.
+    """
+    layout = _layout(cfg)
+    if layout == "bin" and cfg["bin"]["mesh"]:
+        return
+    space = cfg["bin"]["inner"][:2] if layout == "bin" else cfg["layout"]["area"]
+    where = f"the {'x'.join(f'{v:g}' for v in space)} m {'bin opening' if layout == 'bin' else 'layout.area'}"
+    space = np.sort(space)
+    for m in models:
+        a, b, c = np.sort(m.mesh.bounding_box_oriented.primitive.extents)
+        size = f"{m.name} ({a:.3g} x {b:.3g} x {c:.3g} m)"
+        if a > space[0] or b > space[1]:
+            raise UsageError(f"part {size} does not fit {where}; check its units (--units, the sidecar's units)")
+        if c > space[1]:
+            log.warning("part %s is longer than %s: it lands tilted or outside; check its units", size, where)
 
 
 def _cap_count(cfg, models):
@@ -411,11 +440,13 @@ def generate(setup, out, n_scenes, resume=False, overwrite=False, ply_dir=None, 
     dict
         Summary: scenes, parts per scene, dropped parts, mean visibility,
         per-stage seconds summed over workers, and ``wall`` seconds; ``complete``
-        when ``out`` already held the whole run.
+        when ``out`` already held the whole run; ``mostly_dropped`` and ``none_visible``:
+        the scenes (of this run) where more parts fell out than stayed, and where no
+        part is at least :data:`MIN_VISIBLE` visible.
     """
     start = time.perf_counter()
     stats = {"scenes": 0, "resumed": 0, "parts": [], "dropped": 0, "visib": [], "physics": 0.0, "render": 0.0,
-             "write": 0.0, "unsettled": 0, "frames": 0, "changes": {}}
+             "write": 0.0, "unsettled": 0, "frames": 0, "changes": {}, "mostly_dropped": [], "none_visible": []}
     with DatasetWriter(out, setup.config, setup.models, n_scenes, resume=resume, overwrite=overwrite) as writer:
         done = set(writer.done())
         stats["resumed"], stats["complete"] = len(done), writer.complete
@@ -438,6 +469,10 @@ def generate(setup, out, n_scenes, resume=False, overwrite=False, ply_dir=None, 
             stats["dropped"] += info["n_dropped"]
             stats["unsettled"] += not info["settled"]
             stats["visib"].extend(info["visib_fract"])
+            if info["n_dropped"] > info["parts"]:
+                stats["mostly_dropped"].append(index)
+            if not any(v >= MIN_VISIBLE for v in info["visib_fract"]):
+                stats["none_visible"].append(index)
             stats["frames"] += info["frames"]
             for kind, n in info["changes"].items():
                 stats["changes"][kind] = stats["changes"].get(kind, 0) + n

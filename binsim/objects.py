@@ -11,7 +11,7 @@ import trimesh
 from scipy.spatial import ConvexHull, QhullError
 from scipy.spatial.distance import cdist
 
-from . import collision
+from . import collision, symmetry_detect
 from .errors import UsageError
 from .schema import Number, check_keys, invalid, load_yaml, unknown
 from .paths import CAD_DIR
@@ -31,6 +31,12 @@ DEFAULT_COLOR = (0.5, 0.5, 0.5)  # albedo of the rgb image, a neutral grey
 THESIS = "thesis"
 # Diameters outside this range (metres) mean the stated unit is almost surely wrong.
 PLAUSIBLE_DIAMETER = (0.002, 5.0)
+# More triangles than this is more detail than the ray caster and the scoring need (a 100 mm part
+# then has triangles under 1 mm across); loading warns and offers `binsim objects --simplify`.
+HUGE_TRIANGLES = 200_000
+# The convex decomposition approximates a part by a few hulls: it gets a copy simplified to this
+# many triangles (CoACD's time grows with the input; a million triangles took tens of minutes).
+DECOMPOSE_TRIANGLES = 20_000
 # CoACD settings for parts whose sidecar has no ``collision`` section.
 COLLISION_DEFAULTS = {"threshold": 0.05, "max_hulls": 16, "seed": 0}
 # Numeric sidecar field -> (default, allowed numbers).
@@ -66,6 +72,8 @@ class ObjectModel:
         Albedo (r, g, b), 0..1, of the rgb image; a neutral grey by default.
     set : str or None
         The set of parts it belongs to (``"gearset"``), from the sidecar.
+    source_path : Path or None
+        The mesh file it was read from.
     assemblies : list of dict
         Where it mounts on other parts: ``{"onto": partner name, "T": T_onto_part}``, T a
         4x4 nested list, metres, the part's mounted pose in the partner's mesh frame.
@@ -90,6 +98,7 @@ class ObjectModel:
     color: tuple = DEFAULT_COLOR
     set: str | None = None
     assemblies: list = field(default_factory=list)
+    source_path: Path | None = None
 
 
 def builtin_names():
@@ -160,7 +169,7 @@ def _resolve(spec, units):
     if path.suffix.lower() not in MESH_SUFFIXES:
         raise unknown(path.suffix, [*sorted(MESH_SUFFIXES), ".yaml"], what="--object file type", where=path)
     sibling = path.with_suffix(".yaml")
-    if sibling.exists() and units is None:
+    if sibling.exists():  # --units beside a sidecar overrides its units only (load_object says so)
         return load_yaml(sibling), path, sibling
     if units is None:
         raise UsageError(f"--object {spec!r} has no sidecar {sibling.name}; give its unit with "
@@ -359,7 +368,7 @@ def writable_cache_dir():
     return fallback
 
 
-def load_object(spec, units=None, n_points=4096, seed=0):
+def load_object(spec, units=None, n_points=4096, seed=0, detect=True):
     """Load a part by built-in name, sidecar path or mesh path.
 
     Parameters
@@ -372,6 +381,9 @@ def load_object(spec, units=None, n_points=4096, seed=0):
         Number of model points sampled on the surface.
     seed : int
         Seed of the surface sampling.
+    detect : bool
+        Detect the symmetries of a mesh whose sidecar declares none (no ``symmetries``
+        key; an empty one declares "none"), with a note saying what was found.
 
     Returns
     -------
@@ -380,6 +392,8 @@ def load_object(spec, units=None, n_points=4096, seed=0):
     side, mesh_path, side_path = _resolve(spec, units)
     where = str(side_path or mesh_path)
     side = side or {}
+    if units and side.get("units") not in (None, units):
+        log.warning("%s: --units %s overrides the sidecar's units %s", where, units, side["units"])
     units = _check_units(units or side.get("units", "m"), where)
     # The whole sidecar is checked before the mesh is read and decomposed.
     numbers = {key: rule.check(side.get(key, default), key, what="sidecar field", where=where)
@@ -395,7 +409,20 @@ def load_object(spec, units=None, n_points=4096, seed=0):
     mesh, notes = repair(raw)
     if len(mesh.faces) == 0 or mesh.area <= 0:
         raise UsageError(f"mesh {mesh_path}: degenerate (no triangle with area)")
+    # In file units, as the sidecar. The built-in parts' groups are proven (tests/test_symmetry_detect.py).
+    if "symmetries" not in side and detect:
+        symmetries = symmetry_detect.detect_symmetries(mesh)
+        notes.append(f"no symmetries declared; detected {symmetry_detect.describe(symmetries)} "
+                     f"('binsim objects --object {mesh_path} --detect-symmetries' prints them as sidecar YAML)")
+    elif side_path is not None and side_path.parent.resolve() != CAD_DIR.resolve():
+        for label, dev, ok in symmetry_detect.verify_symmetries(mesh, symmetries):
+            if not ok:
+                raise UsageError(f"{where}: {label} maps the mesh {dev:.3g} {units} off itself (more than "
+                                 f"{symmetry_detect.DEFAULT_TOL:.1%} of its diameter); fix or remove it")
     mesh.apply_scale(s)
+    if len(mesh.faces) > HUGE_TRIANGLES:
+        notes.append(f"{len(mesh.faces):,} triangles, more than binsim needs (<= {HUGE_TRIANGLES:,}); "
+                     f"'binsim objects --object {mesh_path} --units {units} --simplify 100000' writes a lighter copy")
     diameter = _diameter(mesh.vertices, mesh_path)
     lo, hi = PLAUSIBLE_DIAMETER
     if not lo <= diameter <= hi:
@@ -412,7 +439,7 @@ def load_object(spec, units=None, n_points=4096, seed=0):
         cache = writable_cache_dir() / name
         log.info("decomposing %s into convex hulls for the physics (once; cached in %s)", mesh_path.name, cache)
         # Decompose the repaired mesh in file units so the cached OBJ sits beside its mesh.
-        file_mesh = mesh.copy()
+        file_mesh = simplify(mesh, DECOMPOSE_TRIANGLES) if len(mesh.faces) > DECOMPOSE_TRIANGLES else mesh.copy()
         file_mesh.apply_scale(1.0 / s)
         collision.cached_hulls(file_mesh.vertices, file_mesh.faces, key, candidates=[], cache_path=cache, **params)
         collision_file = cache
@@ -433,7 +460,31 @@ def load_object(spec, units=None, n_points=4096, seed=0):
         color=color,
         set=part_set,
         assemblies=scale_assemblies(assemblies, s),
+        source_path=mesh_path,
     )
+
+
+def simplify(mesh, n_triangles):
+    """A copy of ``mesh`` decimated to about ``n_triangles`` (Open3D's quadric error decimation, deterministic).
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+    n_triangles : int
+
+    Returns
+    -------
+    trimesh.Trimesh
+        Same frame and units; duplicate and degenerate faces removed.
+    """
+    import open3d as o3d
+
+    o3d_mesh = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(mesh.vertices),
+                                         o3d.utility.Vector3iVector(mesh.faces))
+    out = o3d_mesh.simplify_quadric_decimation(int(n_triangles))
+    small = trimesh.Trimesh(np.asarray(out.vertices), np.asarray(out.triangles), process=True)
+    small.update_faces(small.nondegenerate_faces())
+    return small
 
 
 def sample_surface(mesh, n_points, seed=0):
@@ -456,6 +507,10 @@ def sample_surface(mesh, n_points, seed=0):
 
 # Distances computed per block in _diameter: about 32 MB of float64, whatever the mesh.
 _DIAMETER_BLOCK = 1 << 22
+# Above this many hull vertices the all-pairs search takes minutes (a finely tessellated sphere
+# has every vertex on its hull); the diameter is then bounded through directions instead.
+_EXACT_HULL_VERTICES = 20_000
+_DIRECTIONS = 2000
 
 
 def _diameter(vertices, path):
@@ -463,12 +518,61 @@ def _diameter(vertices, path):
 
     The farthest pair of a point set lies on its convex hull, so only the hull's vertices
     are searched, in blocks of bounded memory: exact, also for meshes of millions of
-    triangles (all vertex pairs would need hundreds of GB).
+    triangles (all vertex pairs would need hundreds of GB). A hull of more than
+    ``_EXACT_HULL_VERTICES`` vertices gets :func:`_diameter_by_directions` instead.
     """
     v = np.asarray(vertices, dtype=float)
     try:
         v = v[ConvexHull(v).vertices]
     except QhullError:  # fewer than 4 points off one plane: pybullet cannot give it mass either
         raise UsageError(f"mesh {path}: flat (all vertices in one plane); a part must enclose a volume") from None
+    if len(v) > _EXACT_HULL_VERTICES:
+        d, rel = _diameter_by_directions(v)
+        log.info("mesh %s: %d hull vertices; diameter %.6g found through %d directions (within %.2g %%)",
+                 Path(path).name, len(v), d, _DIRECTIONS, rel * 100)
+        return d
     step = max(1, _DIAMETER_BLOCK // len(v))
     return float(max(cdist(v[i:i + step], v).max() for i in range(0, len(v), step)))
+
+
+def _diameter_by_directions(v, n=_DIRECTIONS):
+    """The diameter of points ``v`` (n, 3) to within a guaranteed relative error, in O(n) memory and time.
+
+    The farthest pair's direction is within the covering angle a of ``n`` directions spread
+    over a half sphere, so the widest extent along them is at least D cos(a), and the best
+    pair found (the extremes, improved by farthest-point steps, all real point pairs) is
+    between that and D.
+
+    Returns
+    -------
+    d : float
+        A distance between two points of ``v``, at most the diameter D.
+    rel : float
+        ``1 / cos(a) - 1``: D <= d (1 + rel).
+    """
+    i = np.arange(n) + 0.5
+    z = i / n  # a Fibonacci lattice on the upper half sphere
+    r = np.sqrt(1 - z ** 2)
+    phi = i * np.pi * (3 - np.sqrt(5))
+    dirs = np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
+    lo, hi, width = (np.empty(n, int), np.empty(n, int), np.empty(n))
+    step = max(1, _DIAMETER_BLOCK // len(v))
+    for k in range(0, n, step):
+        proj = dirs[k:k + step] @ v.T  # rows contiguous: arg-reductions along them are fast
+        a, b = proj.argmin(axis=1), proj.argmax(axis=1)
+        lo[k:k + step], hi[k:k + step] = a, b
+        rows = np.arange(len(a))
+        width[k:k + step] = proj[rows, b] - proj[rows, a]
+    best = 0.0
+    for k in np.argsort(width)[-20:]:
+        a, b = lo[k], hi[k]
+        for _ in range(5):  # farthest-point steps: a pair that is farthest from each other
+            c = int(np.argmax(np.sum((v - v[b]) ** 2, axis=1)))
+            if c == a:
+                break
+            a, b = b, c
+        best = max(best, float(np.linalg.norm(v[a] - v[b])))
+    # Covering angle of the lattice: its spacing is sqrt(2 pi / n) on the half sphere; the
+    # farthest a direction can be from its nearest lattice point is below that spacing.
+    cover = np.sqrt(2 * np.pi / n)
+    return best, 1 / np.cos(cover) - 1

@@ -587,6 +587,49 @@ def depth_sigma(preset, depth, reflectance=TOF_REFLECTANCE):
     return np.sqrt(var)
 
 
+# A labelled return may lie this many normal-incidence standard deviations off the point it sampled.
+OFF_SURFACE_SIGMAS = 4.0
+
+
+def off_surface(preset, camera, depth, sampled, surface, instance, n_parts, reflectance):
+    """Part returns reported farther from the surface point they sampled than the sensor's noise, (H, W) bool.
+
+    Near grazing incidence (a part's silhouette) the noise models' spreads, axial and
+    lateral, grow without bound: such a return can land tens of mm off its part, on the
+    floor's side of the silhouette. It keeps its depth but loses its label, as a mixed
+    pixel does, so every labelled point lies within ``OFF_SURFACE_SIGMAS`` standard
+    deviations of the noise at normal incidence (:func:`depth_sigma`, and the lateral
+    jitter's ``sigma_px``) of its part.
+
+    Parameters
+    ----------
+    preset : dict
+    camera : Camera
+    depth, sampled : (H, W) float
+        Z-depth measured and as sampled (after the geometric effects), metres.
+    surface : (H, W, 3) float or None
+        The surface points sampled (lateral jitter), camera frame; None: ``sampled`` on
+        each pixel's own ray.
+    instance : (H, W) int
+        Part index of each sample (>= n_parts or < 0: not a part).
+    n_parts : int
+    reflectance : (n_parts + 1,) float
+
+    Returns
+    -------
+    (H, W) bool
+    """
+    part = (instance >= 0) & (instance < n_parts)
+    axial = depth_sigma(preset, sampled, reflectance[np.clip(instance, 0, n_parts)])
+    jitter = preset["effects"].get("lateral_jitter")
+    if surface is None or not jitter:
+        return part & (np.abs(depth - sampled) > OFF_SURFACE_SIGMAS * axial)
+    lateral = jitter["sigma_px"] * sampled / preset["geometry"]["focal_px"]  # metres per axis at normal incidence
+    reported = organized_points(depth, camera)
+    miss = np.linalg.norm(reported - surface, axis=-1)
+    return part & (miss > OFF_SURFACE_SIGMAS * np.sqrt(axial ** 2 + 2 * lateral ** 2))
+
+
 def needs_normals(preset):
     """Whether :func:`apply` reads :attr:`Frame.normals` for this preset (the camera can skip them)."""
     return any(EFFECTS[name].normals for name in preset["effects"])
@@ -616,8 +659,9 @@ def apply(preset, frame, camera, rng, reflectance=None, specular=None):
     -------
     Frame
         ``depth`` as returned (0 = nothing), ``instance`` of the returns that lie on a
-        part (``BACKGROUND`` where nothing returns, and for mixed pixels and
-        outliers, which lie on no surface), ``px_visib`` counting those returns;
+        part (``BACKGROUND`` where nothing returns, and for mixed pixels, outliers and
+        returns reported off their surface, :func:`off_surface`), ``px_visib`` counting
+        those returns inside their part's clean silhouette (at most ``px_all``);
         ``px_all``, ``normals`` and ``raycaster`` are the clean frame's.
     """
     n_parts = len(frame.px_all)
@@ -629,6 +673,7 @@ def apply(preset, frame, camera, rng, reflectance=None, specular=None):
              stray=np.zeros(frame.depth.shape, dtype=bool))
     for fx, p in _active(preset, "sample"):
         fx.run(s, p)
+    sampled = s.depth
     sigmas = [fx.run(s, p) for fx, p in _active(preset, "noise")]  # range standard deviations, metres
     if sigmas:
         # Independent models add in variance; sqrt(x * x) == x exactly, so one model passes unchanged
@@ -641,7 +686,11 @@ def apply(preset, frame, camera, rng, reflectance=None, specular=None):
     s.lost |= s.depth <= 0
     for fx, p in _active(preset, "return"):
         fx.run(s, p)
+    s.stray |= off_surface(preset, camera, s.depth, sampled, s.surface, s.instance, n_parts, s.reflectance)
     depth = np.where(s.lost, 0.0, s.depth).astype(np.float32)
     instance = np.where(s.lost | s.stray, BACKGROUND, s.instance).astype(np.int16)
-    px_visib = np.bincount(instance[instance >= 0].ravel(), minlength=n_parts).astype(np.int32)
+    # Visible: returns labelled k inside part k's clean silhouette (BOP's mask_visib within its mask);
+    # lateral jitter labels a few returns just outside it, which do not count.
+    inside = (instance >= 0) & (instance == frame.instance)
+    px_visib = np.bincount(instance[inside].ravel(), minlength=n_parts).astype(np.int32)
     return replace(frame, depth=depth, instance=instance, px_visib=px_visib)

@@ -47,6 +47,16 @@ def check_points_on_parts(scene, model, preset):
                                  model.mesh.vertices, model.mesh.faces)
         allowed = 0.0005 + sensors.depth_sigma(preset, np.median(mine[:, 2]))
         assert np.median(d) <= allowed, f"instance {k}: median {np.median(d) * 1e3:.2f} mm > {allowed * 1e3:.2f}"
+        # Every point: no farther than the sensor's noise at normal incidence from the point it
+        # sampled on the part (sensors.off_surface), which bounds its distance to the part.
+        z = mine[:, 2].astype(np.float64)
+        jitter = preset["effects"].get("lateral_jitter")
+        lateral = jitter["sigma_px"] * z / preset["geometry"]["focal_px"] if jitter else 0.0
+        axial = sensors.depth_sigma(preset, z, model.reflectance)
+        bound = 1.05 * sensors.OFF_SURFACE_SIGMAS * np.hypot(axial, np.sqrt(2) * lateral)
+        worst = int(np.argmax(d - bound))
+        assert d[worst] <= bound[worst] + 2e-4, (f"instance {k}: a point {d[worst] * 1e3:.1f} mm off its part "
+                                                 f"(allowed {bound[worst] * 1e3:.1f} mm)")
         medians.append(np.median(d))
     assert medians
     assert np.all((scene.visib_fract >= 0) & (scene.visib_fract <= 1))

@@ -31,15 +31,29 @@ def test_bare_mesh_needs_units_and_is_scaled_to_metres(bracket_stl):
     assert m.collision_file.exists()
 
 
-def test_sidecar_next_to_the_mesh_is_used_and_symmetries_go_to_metres(bracket_stl):
-    bracket_stl.with_suffix(".yaml").write_text(
-        "name: bracket\nmesh: bracket.stl\nunits: mm\ndensity: 2700\nmax_count: 7\n"
-        "symmetries:\n  discrete:\n    - [1,0,0,10, 0,-1,0,0, 0,0,-1,0, 0,0,0,1]\n"
+def test_sidecar_next_to_the_mesh_is_used_and_symmetries_go_to_metres(tmp_path, caplog):
+    # A cylinder about z through (5, 0, 0) mm: turning about its axis, and a flip about y through its centre.
+    cylinder = trimesh.creation.cylinder(radius=20, height=10, sections=128)
+    cylinder.apply_translation([5, 0, 0])
+    cylinder.export(tmp_path / "disk.stl")
+    (tmp_path / "disk.yaml").write_text(
+        "name: disk\nmesh: disk.stl\nunits: mm\ndensity: 2700\nmax_count: 7\n"
+        "symmetries:\n  discrete:\n    - [-1,0,0,10, 0,1,0,0, 0,0,-1,0, 0,0,0,1]\n"
         "  continuous:\n    - {axis: [0,0,2], offset: [5,0,0]}\n")
-    m = load_object(bracket_stl)
-    assert (m.name, m.density, m.max_count) == ("bracket", 2700, 7)
+    m = load_object(tmp_path / "disk.stl")
+    assert (m.name, m.density, m.max_count) == ("disk", 2700, 7)
     assert np.isclose(m.symmetries["discrete"][0][3], 0.010)
     assert m.symmetries["continuous"][0] == {"axis": [0.0, 0.0, 1.0], "offset": [0.005, 0.0, 0.0]}
+    # --units beside the sidecar keeps the sidecar, overriding only its units, with a notice.
+    m = load_object(tmp_path / "disk.stl", units="cm")
+    assert (m.name, m.max_count, m.units_in) == ("disk", 7, "cm") and "overrides the sidecar's units mm" in caplog.text
+
+
+def test_a_declared_symmetry_the_mesh_does_not_have_is_refused_with_its_deviation(bracket_stl):
+    bracket_stl.with_suffix(".yaml").write_text(
+        "mesh: bracket.stl\nunits: mm\nsymmetries:\n  discrete:\n    - [1,0,0,0, 0,-1,0,0, 0,0,-1,0, 0,0,0,1]\n")
+    with pytest.raises(UsageError, match=r"symmetries.discrete\[0\] maps the mesh [\d.]+ mm off itself"):
+        load_object(bracket_stl)
 
 
 @pytest.mark.parametrize("content", [b"", b"solid nothing\nendsolid nothing\n", bytes(range(256)) * 2])

@@ -199,8 +199,10 @@ def test_storage_quantisation_steps_of_a_tenth_of_a_millimetre():
 def test_ideal_points_are_exactly_on_the_surfaces():
     model = load_object("conrod", n_points=256)
     scene, _ = make_scene(make_setup(tiny_config("sensor=ideal", count=(6, 6)), [model]), 0)
-    assert np.array_equal(scene.depth, scene.depth_clean) and np.array_equal(scene.px_visib, scene.px_all)
+    assert np.array_equal(scene.depth, scene.depth_clean)
     labels = scene.instance.ravel()[scene.pixel]
+    # Every unoccluded pixel of a part is visible (the pile's parts hide one another: px_all counts alone).
+    assert np.array_equal(np.bincount(labels[labels >= 0], minlength=len(scene.px_all)), scene.px_visib)
     for k in range(len(scene.gt_object)):
         T_object_camera = np.linalg.inv(scene.gt_T_camera_object[k])
         pts = scene.points[labels == k] @ T_object_camera[:3, :3].T + T_object_camera[:3, 3]
@@ -219,14 +221,26 @@ def test_every_preset_keeps_the_ground_truth_and_is_deterministic(name, conrod):
     scene, _ = make_scene(setup, 0)
     assert scene.attrs["sensor"] == name and setup.config["sensor"]["name"] == name
     check_points_on_parts(scene, conrod, setup.config["sensor"])
-    # Annotations count what the sensor returned.
+    # Annotations count what the sensor returned inside each part's clean silhouette.
     labels = scene.instance.ravel()[scene.pixel]
-    assert np.array_equal(np.bincount(labels[labels >= 0], minlength=len(scene.px_visib)), scene.px_visib)
+    ideal, _ = make_scene(make_setup(tiny_config("sensor=ideal", count=(6, 6)), [conrod]), 0)  # the same pile
+    inside = (labels >= 0) & (labels == ideal.instance.ravel()[scene.pixel])
+    assert np.array_equal(np.bincount(labels[inside], minlength=len(scene.px_visib)), scene.px_visib)
     assert np.all(scene.depth[scene.instance >= 0] > 0)
     again, _ = make_scene(setup, 0)
     assert np.array_equal(scene.depth, again.depth) and np.array_equal(scene.instance, again.instance)
     if name != "ideal":
         assert not np.array_equal(scene.depth, scene.depth_clean)
+
+
+@pytest.mark.parametrize("name", presets.builtin_names())
+def test_every_labelled_point_lies_on_its_part_also_at_silhouettes(name):
+    # Thin gears in a pile: many silhouette pixels at grazing incidence, where kinect-v1's noise
+    # models put labelled returns up to 234 mm off their part before binsim.sensors.off_surface.
+    gear = load_object("large_gear", n_points=256)
+    setup = make_setup(tiny_config(f"sensor={name}", count=(5, 5)), [gear])
+    for index in range(2):
+        check_points_on_parts(make_scene(setup, index)[0], gear, setup.config["sensor"])
 
 
 def test_the_preset_is_stored_resolved_and_overridable():
