@@ -1,6 +1,6 @@
 """Seconds of a first-time convex decomposition against the hulls' quality and the physics time, per CoACD setting.
 
-Usage: python benchmarks/bench_collision.py [--meshes conrod crankshaft torus30k] [--configs baseline fast]
+Usage: python benchmarks/bench_collision.py [--meshes conrod crankshaft torus30k] [--configs baseline user]
                                             [--samples 200000] [--copies 8] [--timeout 900]
 
 Meshes are built-in parts (``cad/<name>.stl``, mm, decomposed with their
@@ -40,7 +40,7 @@ CAD = Path(__file__).resolve().parents[1] / "cad"
 # Name -> CoACD options besides threshold, max_hulls and seed; baseline = CoACD's defaults.
 CONFIGS = {
     "baseline": {},
-    "iter60": {"mcts_iterations": 60},
+    "user": collision.USER_OPTIONS,  # binsim's choice for meshes without a shipped decomposition
     "iter60-nodes10": {"mcts_iterations": 60, "mcts_nodes": 10},
     "res1000": {"resolution": 1000},
     "depth2": {"mcts_max_depth": 2},

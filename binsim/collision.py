@@ -76,6 +76,9 @@ _MAGIC = "# binsim-convex"
 # CoACD settings a caller may set besides threshold, max_hulls and seed, with CoACD's defaults.
 COACD_OPTIONS = {"resolution": 2000, "preprocess_resolution": 50, "mcts_iterations": 150, "mcts_nodes": 20,
                  "mcts_max_depth": 3}
+# CoACD options for meshes without a shipped decomposition: the baseline's hull quality in a quarter to a
+# half of its time (docs/collision.md).
+USER_OPTIONS = {"mcts_iterations": 60}
 # Seconds a child decomposition may run before it is killed and the next method is tried.
 TIMEOUT = 600.0
 # Seconds between progress log lines when stderr is not a terminal.

@@ -196,6 +196,7 @@ def test_hull_key_carries_file_hash_and_settings():
     assert collision.hull_key("ab" * 32, 0.05, 12, resolution=2000, mcts_iterations=150) == key
     assert (collision.hull_key("ab" * 32, 0.05, 12, resolution=1000, mcts_iterations=60, mcts_nodes=20)
             == key + ":mcts_iterations=60:resolution=1000")
+    assert collision.hull_key("ab" * 32, 0.05, 12, **collision.USER_OPTIONS) == key + ":mcts_iterations=60"
     with pytest.raises(TypeError, match="unknown CoACD options"):
         collision.hull_key("ab" * 32, 0.05, 12, resolutoin=1000)
 
