@@ -1,19 +1,19 @@
 """Contact accuracy of settled piles per built-in part: gaps, penetration and settle time.
 
 Usage: python benchmarks/bench_contact.py [--parts conrod pipe ...] [--count 6] [--seeds 2]
-                                          [--baseline REV]
+                                          [--baseline REV] [--set physics.KEY=VALUE ...]
 
 Each part is dropped ``--count`` times into a bin sized to it (2 x 1.5 diameters, so the parts
-touch each other and the walls), for ``--seeds`` seeds, by binsim.simulate of the work tree
-(``physics.exact_contact`` on) and,
-with ``--baseline``, by binsim/simulate.py and the physics section of configs/scene/default.yaml
-of that git revision. Measured on the exact meshes, not the collision hulls:
+touch each other and the walls), for ``--seeds`` seeds, by binsim.simulate of the work tree with
+the physics section of its configs/scene/default.yaml (changed by ``--set``) and, with
+``--baseline``, by binsim/simulate.py and the physics section of configs/scene/default.yaml of
+that git revision. Measured on the exact meshes, not the collision hulls:
 
 - floor gap: the lowest vertex's height above the floor, of parts whose hulls touch the floor
-  (pybullet's closest points within 0.5 mm, the contact normal vertical);
+  (pybullet's closest points of the padded hulls within 0.1 mm, the contact normal vertical);
 - neighbour gap: the least distance between two parts whose hulls touch (closest points within
-  0.5 mm; frozen parts have no contact points, so closest points stand in for them);
-- penetration: below the floor, into a wall (vertices below the rim outside the inner box), and
+  0.1 mm; frozen parts have no contact points, so closest points stand in for them);
+- penetration: below the floor, into a wall (depth inside a wall's box, simulate.wall_depth), and
   between parts (depth of surface samples inside another part, by a 7-ray vote, as the pile
   sanity tests of tests/test_simulate.py measure it).
 
@@ -33,7 +33,7 @@ import numpy as np
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
-TOUCH = 5e-4  # m: hulls this close (padded by Bullet's margin) touch as far as the physics goes
+TOUCH = 1e-4  # m: hulls this close (padded by Bullet's margin) touch, as tests/test_simulate.py counts them
 SAMPLES = 20000  # surface points per part for distances, besides its vertices
 
 
@@ -65,6 +65,14 @@ def _points(mesh, seed):
     return np.vstack([mesh.sample(SAMPLES, seed=seed), mesh.vertices]).astype(np.float32)
 
 
+def world_depth(points, bin_cfg):
+    """Depth (m) of points inside the box bin's walls (simulate.wall_depth of the work tree: a
+    baseline's simulate may not have it)."""
+    from binsim.simulate import wall_depth
+
+    return wall_depth(points, bin_cfg["inner"], bin_cfg["wall"])
+
+
 def measure(pile, model, bin_cfg):
     """Gaps (m) and penetrations (m) of a settled pile of one model.
 
@@ -84,14 +92,12 @@ def measure(pile, model, bin_cfg):
         mesh.apply_transform(T)
         meshes.append(mesh)
     pts = [_points(m, k) for k, m in enumerate(meshes)]
-    inner = np.array(bin_cfg["inner"])
     scale = getattr(world, "k", 1.0)  # physics units per metre (1 before the world was scaled)
     floor, pair, between, below, wall = [], [], 0.0, 0.0, 0.0
     for k, (body, mesh) in enumerate(zip(bodies, meshes)):
         v = mesh.vertices
         below = max(below, -v[:, 2].min())
-        low = v[v[:, 2] < inner[2]]
-        wall = max(wall, (np.abs(low[:, :2]) - inner[:2] / 2).max())
+        wall = max(wall, world_depth(pts[k], bin_cfg).max())
         if any(abs(c[7][2]) > 0.9 and abs(c[6][2]) < TOUCH * scale
                for c in p.getClosestPoints(body, world.static, TOUCH * scale)):
             floor.append(v[:, 2].min())
@@ -104,8 +110,7 @@ def measure(pile, model, bin_cfg):
         if others:
             sd = _scene(others).compute_signed_distance(o3d.core.Tensor(pts[k]), nsamples=7).numpy()
             between = max(between, -sd.min())
-    return dict(floor=np.array(floor), pair=np.array(pair), below_floor=below, into_wall=max(wall, 0.0),
-                between=between)
+    return dict(floor=np.array(floor), pair=np.array(pair), below_floor=below, into_wall=wall, between=between)
 
 
 def run(simulate, physics, name, count, seeds):
@@ -141,11 +146,14 @@ def main(argv=None):
     ap.add_argument("--count", type=int, default=6)
     ap.add_argument("--seeds", type=int, default=2)
     ap.add_argument("--baseline", help="git revision to compare with")
+    ap.add_argument("--set", nargs="+", default=[], metavar="physics.KEY=VALUE",
+                    help="change the work tree's physics section (values parsed as YAML)")
     args = ap.parse_args(argv)
     sys.path.insert(0, str(ROOT / "tests"))  # conftest.tiny_config
     from binsim import simulate
+    from binsim.config import parse_set
 
-    runs = [("tree", simulate, {"exact_contact": True})]
+    runs = [("tree", simulate, parse_set(args.set).get("physics", {}))]
     if args.baseline:
         runs.insert(0, ("base", *baseline_module(args.baseline)))
     print(f"{args.count} parts a pile, {args.seeds} seeds; gaps median/p95/max mm, penetration max mm")

@@ -42,13 +42,14 @@ LAYOUTS = ("bin", "table")
 STABLE_CACHE_SIZE = 64
 # Bullet pads each convex hull of a part by a margin of 0.001 physics units (pybullet's fixed
 # default; changeDynamics cannot change it for the hulls of a compound shape): in metres, resting
-# parts floated 1 mm above the floor and 2 mm from each other. Each hull is shrunk by the margin
-# (see shrink_hull), so the padded hull is the hull again with its edges and corners rounded by
-# the margin; and the physics runs in units of 1/WORLD_SCALE m, so the margin, and with it the
-# rounding, is 0.1 mm (a 1 mm margin let gear teeth sink 1 mm). Everything scales with lengths
-# (gravity, inertia, rolling friction, velocities), so the motion is the same in metres. Only
-# with ``physics.exact_contact``: dense piles of gears and brackets then interpenetrate by up to
-# 3 mm (docs/physics.md), so it is off by default.
+# parts floated 1 mm above the floor and 2 mm from each other. With ``physics.exact_contact``
+# (the default) each hull is shrunk by the margin (see shrink_hull), so the padded hull is the
+# hull again with its edges and corners rounded by the margin; and the physics runs in units of
+# 1/WORLD_SCALE m, so the margin, and with it the rounding, is 0.1 mm (a 1 mm margin let gear
+# teeth sink 1 mm). Everything scales with lengths (gravity, inertia, rolling friction,
+# velocities), so the motion is the same in metres. Without the margin's padding, a step of
+# 1/240 s let dense piles sink up to 3 mm into each other; ``physics.substeps`` 4 keeps them
+# within 0.2 mm (docs/physics.md).
 WORLD_SCALE = 10.0
 # Shrunk hulls of this many collision files are kept per process.
 HULL_CACHE_SIZE = 64
@@ -135,6 +136,33 @@ def _bin_boxes(inner, wall):
         ((lx, wall, lz), (0.0, -(ly + wall) / 2, lz / 2)),
         ((lx, wall, lz), (0.0, (ly + wall) / 2, lz / 2)),
     ]
+
+
+def wall_depth(points, inner, wall):
+    """How deep points lie inside the walls of the box bin (:func:`box_bin`), not its floor.
+
+    A part lying over the rim may reach below the rim outside the bin without touching a wall;
+    this measures what lies in one.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+        World points, metres.
+    inner : (3,) float
+        Inner length, width and height, metres.
+    wall : float
+        Wall thickness, metres.
+
+    Returns
+    -------
+    (n,) float
+        Distance (m) of each point from the nearest face of the wall it lies in; 0 outside the walls.
+    """
+    depth = np.zeros(len(points))
+    for size, centre in _bin_boxes(inner, wall)[1:]:
+        inside = (np.divide(size, 2) - np.abs(np.asarray(points) - centre)).min(axis=1)
+        depth = np.maximum(depth, inside)
+    return depth
 
 
 def bin_bounds(bin_cfg, bin_mesh=None):
@@ -370,8 +398,12 @@ class _World:
         self.margin = 0.001 / k if exact else 0.0  # m, hulls are shrunk by
         p.setGravity(0, 0, -9.81 * k)
         # Bullet's contact breaking threshold stays 0.02 units (2 mm): scaled to 20 mm, stale
-        # contact points kept parts rocking until max_time.
+        # contact points kept parts rocking until max_time. Each step of ``timestep`` is
+        # ``substeps`` solver steps: shorter steps let parts move less into each other before the
+        # solver pushes them apart, which the margin's padding no longer absorbs (a config
+        # without the key, as before it existed, gets 1).
         p.setPhysicsEngineParameter(fixedTimeStep=physics_cfg["timestep"],
+                                    numSubSteps=physics_cfg.get("substeps", 1),
                                     numSolverIterations=physics_cfg["solver_iterations"])
         self.shapes = {}
         self.rolling = physics_cfg["rolling_friction"] * k  # a length: the torque is it times the normal force

@@ -36,10 +36,10 @@ def check_pile(model_of, T_world_object, cfg, samples=20000, float_tol=0.003):
     worst = 0.0
     for k, mesh in enumerate(placed):
         v = mesh.vertices
-        # Inside the bin: within the walls below the rim (2 mm slack; a part may lean over the
-        # rim), not below the floor.
-        below_rim = v[v[:, 2] < inner[2]]
-        assert np.all(np.abs(below_rim[:, :2]) <= inner[:2] / 2 + 0.002), f"part {k} pokes through a wall"
+        # Not into a wall or the floor (2 mm slack). Depth inside a wall, not distance outside
+        # the inner box: a crankshaft lying over the rim reaches below it outside the bin.
+        into_wall = simulate.wall_depth(v, inner, cfg["bin"]["wall"]).max()
+        assert into_wall <= 0.002, f"part {k} pokes {into_wall * 1000:.2f} mm into a wall"
         assert v[:, 2].min() >= -0.002, f"part {k} sinks into the floor"
         # Only parts whose boxes come within float_tol can touch or be the nearest within it.
         others = [p for j, p in enumerate(placed) if j != k and np.all(p.bounds[0] < mesh.bounds[1] + float_tol)
@@ -207,52 +207,98 @@ def test_a_part_far_from_its_origin_is_laid_on_its_footprint(far_conrod):
         for T in pile.poses():
             v = far_conrod.mesh.vertices @ T[:3, :3].T + T[:3, 3]
             assert np.all(np.abs(v[:, :2]) <= area / 2 + 0.005)  # on the area (a part may slide a little)
-            assert -5e-4 < v[:, 2].min() < 1.5e-3  # lying on the table (Bullet's 1 mm margin below it)
+            assert -SINK <= v[:, 2].min() <= CONTACT  # lying on the table
 
 
 # Contact tolerance (m) of resting parts on their exact meshes; Bullet's margin made it 1-2 mm.
 CONTACT = 2e-4
-# Penetration bound (m) on these small piles: sharp hull corners, rounded by the margin, sink up
-# to 0.4 mm (measured, docs/physics.md); before, parts kept 1-2 mm apart and none sank.
-SINK = 5e-4
+# Penetration bound (m): piles with the margin penetrated 0-0.3 mm; exact hulls with one solver
+# step a timestep sank up to 3 mm, with physics.substeps 4 at most 0.11 mm (docs/physics.md).
+SINK = 3e-4
 # Hulls (padded by Bullet's margin) this close touch as far as the physics is concerned (m).
 TOUCH = 1e-4
+BUILTIN = ["bar", "brake_disc", "conrod", "crankshaft", "double_gear", "hollow_gear", "l_support", "large_gear",
+           "pipe", "shaft", "small_gear"]
+# Their convex decompositions bridge hollows (the conrod's web pockets, the brake disc's vents):
+# neighbours rest on the bridging hulls up to 2 mm from the mesh, whatever the physics.
+BRIDGED = {"conrod", "brake_disc"}
 
 
-def _mesh_gap(model, Ta, Tb, samples=5000):
-    """Least distance (m) between two placed copies of a mesh: vertices and samples of each to the other."""
+def _mesh_gap(model, Ta, Tb, near, radius=0.01, samples=200_000):
+    """Least distance (m) between two placed copies of a mesh about the point ``near`` (world, m)
+    where their hulls touch: dense surface samples of each within ``radius`` to the other mesh
+    (5000 over a whole crankshaft missed its contact by 1 mm)."""
+    local = np.vstack([model.mesh.vertices, model.mesh.sample(samples, seed=0)])
     a, b = model.mesh.copy().apply_transform(Ta), model.mesh.copy().apply_transform(Tb)
-    return min(point_mesh_distances(np.vstack([p.vertices, p.sample(samples, seed=0)]), q.vertices, q.faces).min()
-               for p, q in ((a, b), (b, a)))
+    gaps = []
+    for T, other in ((Ta, b), (Tb, a)):
+        pts = local @ T[:3, :3].T + T[:3, 3]
+        pts = pts[np.linalg.norm(pts - near, axis=1) < radius]
+        gaps.append(point_mesh_distances(pts, other.vertices, other.faces).min())
+    return min(gaps)
 
 
 def _touching(pile):
-    """(parts whose hulls touch the floor, pairs of parts whose hulls touch each other)."""
+    """(parts whose hulls touch the floor, {pair of parts whose hulls touch: the touching point on
+    the first's hull, world m})."""
     world = pile._world
     p, k, bodies = world.p, world.k, {i: pile._bodies[i] for i in pile.ids}
     floor = [i for i, b in bodies.items()
              if any(abs(c[6][2]) < TOUCH * k and abs(c[7][2]) > 0.9 for c in p.getClosestPoints(b, world.static, TOUCH * k))]
-    pairs = [(i, j) for i in bodies for j in bodies if i < j and p.getClosestPoints(bodies[i], bodies[j], TOUCH * k)]
+    pairs = {}
+    for i in bodies:
+        for j in bodies:
+            points = p.getClosestPoints(bodies[i], bodies[j], TOUCH * k) if i < j else ()
+            if points:
+                pairs[i, j] = np.divide(min(points, key=lambda c: c[8])[5], k)
     return floor, pairs
 
 
-@pytest.mark.parametrize("part", ["pipe", "large_gear", "l_support"])
+@pytest.mark.parametrize("part", BUILTIN)
 def test_resting_parts_touch_the_floor_and_each_other(part):
-    # A small pile in a bin sized to the part, so parts lie on the floor and against each other.
+    # A small pile in a bin sized to the part, so parts lie on the floor and against each other;
+    # the default physics.
     model = load_object(part, n_points=64)
     d = model.diameter
-    cfg = tiny_config(f"bin.inner=[{2 * d:.4f}, {1.5 * d:.4f}, {d:.4f}]", "physics.exact_contact=true")
-    with simulate.Pile.drop([model] * 5, "bin", cfg["bin"], None, cfg["physics"], np.random.default_rng(0)) as pile:
+    cfg = tiny_config(f"bin.inner=[{2 * d:.4f}, {1.5 * d:.4f}, {d:.4f}]")
+    with simulate.Pile.drop([model] * 4, "bin", cfg["bin"], None, cfg["physics"], np.random.default_rng(0)) as pile:
+        assert pile.initial.settled
         poses = dict(zip(pile.ids, pile.poses()))
         floor, pairs = _touching(pile)
     assert floor and pairs
     for i in floor:
         low = (model.mesh.vertices @ poses[i][:3, :3].T + poses[i][:3, 3])[:, 2].min()
         assert -SINK <= low <= CONTACT, f"part {i} rests {low * 1000:.2f} mm off the floor"
-    for i, j in pairs:
-        gap = _mesh_gap(model, poses[i], poses[j])
-        assert gap <= CONTACT, f"parts {i} and {j} touch by their hulls but are {gap * 1000:.2f} mm apart"
+    if part not in BRIDGED:
+        for (i, j), near in pairs.items():
+            gap = _mesh_gap(model, poses[i], poses[j], near)
+            assert gap <= CONTACT, f"parts {i} and {j} touch by their hulls but are {gap * 1000:.2f} mm apart"
     assert check_pile([model] * len(poses), list(poses.values()), cfg, samples=5000) <= SINK
+
+
+def test_without_exact_contact_parts_keep_bullets_margin():
+    # physics.exact_contact false reproduces piles made before it was the default: 1 mm above the floor.
+    model = load_object("shaft", n_points=64)
+    d = model.diameter
+    cfg = tiny_config(f"bin.inner=[{2 * d:.4f}, {1.5 * d:.4f}, {d:.4f}]", "physics.exact_contact=false",
+                      "physics.substeps=1")
+    with simulate.Pile.drop([model] * 3, "bin", cfg["bin"], None, cfg["physics"], np.random.default_rng(0)) as pile:
+        poses = dict(zip(pile.ids, pile.poses()))
+        floor, _ = _touching(pile)
+    assert floor
+    for i in floor:
+        low = (model.mesh.vertices @ poses[i][:3, :3].T + poses[i][:3, 3])[:, 2].min()
+        assert 0.0008 < low < 0.0011
+
+
+def test_wall_depth_measures_inside_a_wall_not_beyond_it():
+    inner, wall = [0.4, 0.3, 0.2], 0.02
+    points = [[0.0, 0.0, 0.1],  # in the bin
+              [0.205, 0.0, 0.1],  # 5 mm into the +x wall
+              [0.0, -0.16, 0.19],  # mid -y wall, 10 mm below the rim
+              [0.23, 0.0, 0.19],  # beyond the wall's outer face, below the rim: over the rim, not in it
+              [0.0, 0.0, -0.01]]  # in the floor: not a wall
+    assert np.allclose(simulate.wall_depth(np.array(points), inner, wall), [0.0, 0.005, 0.01, 0.0, 0.0])
 
 
 STACK = "bin.inner=[0.2, 0.16, 0.15]"  # 8 brackets in it lie on each other
@@ -266,9 +312,12 @@ def test_picks_resettle_the_pile_from_where_it_is(bracket, freeze):
         check_pile([bracket] * 8, pile.poses(), cfg, samples=5000)
         picked = []
         for _ in range(3):
-            # Take the lowest part: the others lean on it and must move by physics.
+            # Take the lower of the touching pair whose heights differ most: a part another lies
+            # on, which must move by physics. (The lowest part may only touch its neighbours'
+            # sides: taken, they shifted by 0.5 mm.)
             before = dict(zip(pile.ids, pile.poses()))
-            low = pile.ids[int(np.argmin(pile.centres_of_mass()[:, 2]))]
+            z = dict(zip(pile.ids, pile.centres_of_mass()[:, 2]))
+            low = min(max(_touching(pile)[1], key=lambda pair: abs(z[pair[0]] - z[pair[1]])), key=z.get)
             change = pile.remove(low)
             picked.append(low)
             assert change.removed == (low,) and change.escaped == () and change.settled

@@ -36,9 +36,11 @@ physics:
   spawn_clearance: 0.002      # minimum gap between spawned parts
   max_spawn_attempts: 200     # per part and height band before the spawn volume grows
   resettle_time: 2.0          # simulated seconds for the pile to settle again after a change of a sequence
-  exact_contact: false        # true: parts touch within about 0.1 mm (Bullet's 1 mm collision margin taken out of the
-                              # hulls, physics in 0.1 mm units); false: they rest 1 mm above the floor, 2 mm apart. Off:
-                              # dense piles of gears and brackets interpenetrate by up to 3 mm with it (docs/physics.md)
+  exact_contact: true         # parts touch within 0.2 mm: Bullet's 1 mm collision margin taken out of the hulls, physics
+                              # in 0.1 mm units (docs/physics.md); false: they rest 1 mm above the floor, 2 mm apart, as
+                              # datasets made before it was the default (pinned by tests/test_simulate.py's golden cases)
+  substeps: 4                 # solver steps per timestep; 1 let dense piles of exact hulls sink up to 3 mm into each
+                              # other, 4 keeps them within 0.2 mm (2: 0.35 mm), at 0.6-2.6x the settle time of margin piles
 camera:
   width: 1280
   height: 1024
