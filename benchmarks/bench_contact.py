@@ -12,7 +12,8 @@ that git revision. Measured on the exact meshes, not the collision hulls:
 - floor gap: the lowest vertex's height above the floor, of parts whose hulls touch the floor
   (pybullet's closest points of the padded hulls within 0.1 mm, the contact normal vertical);
 - neighbour gap: the least distance between two parts whose hulls touch (closest points within
-  0.1 mm; frozen parts have no contact points, so closest points stand in for them);
+  0.1 mm; frozen parts have no contact points, so closest points stand in for them), from dense
+  surface samples of each within 10 mm of where the hulls touch to the other mesh;
 - penetration: below the floor, into a wall (depth inside a wall's box, simulate.wall_depth), and
   between parts (depth of surface samples inside another part, by a 7-ray vote, as the pile
   sanity tests of tests/test_simulate.py measure it).
@@ -34,7 +35,10 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 TOUCH = 1e-4  # m: hulls this close (padded by Bullet's margin) touch, as tests/test_simulate.py counts them
-SAMPLES = 20000  # surface points per part for distances, besides its vertices
+SAMPLES = 20000  # surface points per part for penetration, besides its vertices
+# Surface points per part for a neighbour gap, of which those within NEAR (m) of where the hulls
+# touch are used: 20000 over a whole crankshaft missed its contact by up to 1 mm.
+DENSE, NEAR = 200_000, 0.01
 
 
 def baseline_module(rev):
@@ -73,6 +77,14 @@ def world_depth(points, bin_cfg):
     return wall_depth(points, bin_cfg["inner"], bin_cfg["wall"])
 
 
+def _gap(points, mesh, near):
+    """Least distance (m) from ``points`` within NEAR of ``near`` to ``mesh``."""
+    import open3d as o3d
+
+    points = points[np.linalg.norm(points - near, axis=1) < NEAR].astype(np.float32)
+    return float(_scene([mesh]).compute_distance(o3d.core.Tensor(points)).numpy().min())
+
+
 def measure(pile, model, bin_cfg):
     """Gaps (m) and penetrations (m) of a settled pile of one model.
 
@@ -92,6 +104,8 @@ def measure(pile, model, bin_cfg):
         mesh.apply_transform(T)
         meshes.append(mesh)
     pts = [_points(m, k) for k, m in enumerate(meshes)]
+    dense = np.vstack([model.mesh.vertices, model.mesh.sample(DENSE, seed=0)])
+    dense = [dense @ T[:3, :3].T + T[:3, 3] for T in pile.poses()]
     scale = getattr(world, "k", 1.0)  # physics units per metre (1 before the world was scaled)
     floor, pair, between, below, wall = [], [], 0.0, 0.0, 0.0
     for k, (body, mesh) in enumerate(zip(bodies, meshes)):
@@ -102,10 +116,10 @@ def measure(pile, model, bin_cfg):
                for c in p.getClosestPoints(body, world.static, TOUCH * scale)):
             floor.append(v[:, 2].min())
         for j in range(k + 1, len(bodies)):
-            if p.getClosestPoints(body, bodies[j], TOUCH * scale):
-                d = min(_scene([meshes[j]]).compute_distance(o3d.core.Tensor(pts[k])).numpy().min(),
-                        _scene([mesh]).compute_distance(o3d.core.Tensor(pts[j])).numpy().min())
-                pair.append(d)
+            touch = p.getClosestPoints(body, bodies[j], TOUCH * scale)
+            if touch:
+                near = np.divide(min(touch, key=lambda c: c[8])[5], scale)
+                pair.append(min(_gap(dense[a], meshes[b], near) for a, b in ((k, j), (j, k))))
         others = [m for j, m in enumerate(meshes) if j != k]
         if others:
             sd = _scene(others).compute_signed_distance(o3d.core.Tensor(pts[k]), nsamples=7).numpy()

@@ -40,7 +40,7 @@ physics:
                               # in 0.1 mm units (docs/physics.md); false: they rest 1 mm above the floor, 2 mm apart, as
                               # datasets made before it was the default (pinned by tests/test_simulate.py's golden cases)
   substeps: 4                 # solver steps per timestep; 1 let dense piles of exact hulls sink up to 3 mm into each
-                              # other, 4 keeps them within 0.2 mm (2: 0.35 mm), at 0.6-2.6x the settle time of margin piles
+                              # other, 4 keeps them within 0.11 mm (2: 0.35 mm), at about 3x the physics time of margin piles
 camera:
   width: 1280
   height: 1024
