@@ -55,6 +55,7 @@ _RULES = {
     "physics.spawn_clearance": Number(min=0, noun="a length", unit="m"),
     "physics.max_spawn_attempts": Number(min=1, integer=True),
     "physics.resettle_time": Number(min=0, min_open=True, noun="a duration", unit="s"),
+    "physics.substeps": Number(min=1, max=64, integer=True),
     "camera.width": Number(min=1, max=8192, integer=True),
     "camera.height": Number(min=1, max=8192, integer=True),
     "camera.fx": Number(min=0, min_open=True, noun="a focal length", unit="px"),

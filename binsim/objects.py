@@ -431,6 +431,11 @@ def load_object(spec, units=None, n_points=4096, seed=0, detect=True):
     sha = file_sha256(mesh_path)
     coll = side.get("collision") or {}
     params = {k: coll.get(k, v) for k, v in COLLISION_DEFAULTS.items()}
+    # Shipped decompositions were made with CoACD's defaults; other meshes get the faster search
+    # (docs/collision.md), and a sidecar may set any CoACD option.
+    if mesh_path.parent.resolve() != CAD_DIR.resolve():
+        params.update(collision.USER_OPTIONS)
+    params.update({k: coll[k] for k in collision.COACD_OPTIONS if k in coll})
     key = collision.hull_key(sha, **params)
     name = f"{sha[:16]}.convex.obj"
     candidates = [mesh_path.with_suffix(".convex.obj"), *(d / name for d in cache_dirs())]

@@ -10,6 +10,10 @@ defaults:
   n_angles: 30                # d_angle = 12 deg. Thesis table 4.1's n_angle row is garbled in our copy
                               # of the text ("30 / 45 30 45"); 30 is its first entry and Drost's default (§2.2.1)
   scene_ref_interval: 5       # every 5th subsampled scene point is a reference (thesis table 4.1)
+  max_reference_points: 4000  # (ours) the interval grows so that no scene has more reference points: a
+                              # small part in a large bin makes many d_dist cells (a 60 mm disk: 40k at
+                              # interval 5, 65-126 s a scene). Never reached by the thesis' parts in
+                              # binsim's default bin (at most 3532 on the conrod, 2591 pipe, 1461 brake disc)
   cluster_translation: 5.0    # x d_dist (thesis table 4.1, conrod)
   cluster_rotation_deg: 15.0  # (thesis table 4.1, conrod)
   n_poses: 15                 # 1.5 x the most parts in a bin (thesis §4.1); 15 = 1.5 x binsim's

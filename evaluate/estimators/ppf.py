@@ -200,6 +200,10 @@ class PPF(Estimator):
       d_angle = 2 pi / n_angles (eq. 2.7) quantises the feature angles and alpha; at most 64.
     scene_ref_interval : int
       Every this many-th subsampled scene point is a reference point.
+    max_reference_points : int or None
+      At most this many reference points: the interval grows beyond
+      ``scene_ref_interval`` on larger clouds. A small part in a large bin makes
+      many d_dist cells, and the voting time grows with the reference points.
     cluster_translation : float
       Poses closer than this many d_dist ...
     cluster_rotation_deg : float
@@ -252,7 +256,7 @@ class PPF(Estimator):
                  cluster_rotation_deg=15.0, n_poses=15, diameter_pairing=True, neighbour_bins=True,
                  vote_flags=True, icp=False, rescore=True, filter=False, filter_threshold_mm=10.0,
                  symmetric_clustering=True, suppress_duplicates=True, normal_radius=0.5, normal_max_nn=30,
-                 icp_iterations=10, icp_distance=1.0, scene_voxel=0.33, seed=0):
+                 icp_iterations=10, icp_distance=1.0, scene_voxel=0.33, max_reference_points=None, seed=0):
         self.sampling_rate = sampling_rate
         self.n_angles = n_angles
         self.scene_ref_interval = scene_ref_interval
@@ -273,6 +277,7 @@ class PPF(Estimator):
         self.icp_iterations = icp_iterations
         self.icp_distance = icp_distance
         self.scene_voxel = scene_voxel
+        self.max_reference_points = max_reference_points
         self.seed = seed
 
     def _check_params(self):
@@ -282,6 +287,9 @@ class PPF(Estimator):
             raise UsageError(f"ppf: n_angles {self.n_angles}: must be an integer in 2..{MAX_ANGLES}")
         if int(self.scene_ref_interval) < 1:
             raise UsageError(f"ppf: scene_ref_interval {self.scene_ref_interval}: must be an integer >= 1")
+        if self.max_reference_points is not None and int(self.max_reference_points) < 1:
+            raise UsageError(f"ppf: max_reference_points {self.max_reference_points}: must be an integer >= 1 "
+                             "or null")
 
     def fit(self, model):
         """
@@ -320,7 +328,10 @@ class PPF(Estimator):
         """Raw poses and votes, one per scene reference point (Algorithms 2 and 3)."""
         from .ppf_kernels import vote
 
-        refs = np.arange(0, len(points), int(self.scene_ref_interval))
+        step = int(self.scene_ref_interval)
+        if self.max_reference_points is not None:
+            step = max(step, -(-len(points) // int(self.max_reference_points)))
+        refs = np.arange(0, len(points), step)
         if self.diameter_pairing:
             lists = cKDTree(points).query_ball_point(points[refs], self.bbox_diagonal_)
             nb_ptr = np.concatenate([[0], np.cumsum([len(x) for x in lists])]).astype(np.int64)
