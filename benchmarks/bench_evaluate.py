@@ -94,17 +94,19 @@ def cpu_name():
 
 
 ROOT = Path(__file__).resolve().parents[1]
-# Run in a fresh process by csv_benchmark: time reading a CSV and scoring it, as bench score does.
+# Run in a fresh process by csv_benchmark: the CPU time of reading a CSV and of scoring it, as bench
+# score does (imports excluded; the scoring reads the CSV again). CPU time, not wall time: the
+# machine is shared, and one process is timed at a time.
 _SCORE = """
 import sys, time
-t0 = time.perf_counter()
 from evaluate import bench
 from evaluate.results import read_hypotheses
+t0 = time.process_time()
 hyps = read_hypotheses(sys.argv[2], {"conrod": 1}, None)
-t1 = time.perf_counter()
+t1 = time.process_time()
 s = bench.score_results(sys.argv[1], {"x": sys.argv[2]})["variants"]["x"]["objects"]["conrod"]
-t2 = time.perf_counter()
-print(t1 - t0, t2 - t0, s["total"], s["ar_mssd"], s.get("ar", float("nan")))
+t2 = time.process_time()
+print(t1 - t0, t2 - t1, s["total"], s["ar_mssd"], s.get("ar", float("nan")))
 """
 
 
@@ -159,7 +161,7 @@ def csv_benchmark(args):
           f"one process; machine: {cpu_name()}, {os.cpu_count()} cores")
     (new, a), (old, b) = figures.items()
     print(f"{'':28s}{new:>14s}{old:>22s}{'ratio':>9s}")
-    for label, i in (("read the CSV [s]", 0), ("read and score [s]", 1)):
+    for label, i in (("read the CSV [CPU s]", 0), ("read and score it [CPU s]", 1)):
         print(f"{label:28s}{a[i]:14.1f}{b[i]:22.1f}{b[i] / a[i]:8.1f}x")
     print(f"total recall {a[2]:.4f} / {b[2]:.4f}, AR_MSSD {a[3]:.4f} / {b[3]:.4f} (vertices / sampled points), "
           f"BOP AR {a[4]:.4f}")

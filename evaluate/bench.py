@@ -289,6 +289,8 @@ def _score_chunk(job, chunk):
 
 # Scenes per scoring task at most: tasks report progress, and each rebuilds the object tables (milliseconds).
 _CHUNK_SCENES = 5
+# Below this many hypotheses one process scores faster than starting local workers (seconds of imports each).
+_PARALLEL_MIN_HYPOTHESES = 5000
 
 
 def score_variants(data_path, per_variant, op=OperatingPoint(), workers=1, executor="local", progress=None):
@@ -300,7 +302,8 @@ def score_variants(data_path, per_variant, op=OperatingPoint(), workers=1, execu
         ``{variant: {scene index: [(object, T_camera_object (4, 4) m, score)]}}``.
     op : OperatingPoint
     workers : int
-        Parallel scoring tasks (chunks of scenes).
+        Parallel scoring tasks (chunks of scenes); local workers only from
+        ``_PARALLEL_MIN_HYPOTHESES`` hypotheses on (fewer score faster in this process).
     executor : {"local", "ray"}
         See :func:`binsim.parallel.imap_unordered`.
     progress : callable or None
@@ -314,6 +317,9 @@ def score_variants(data_path, per_variant, op=OperatingPoint(), workers=1, execu
         bop_toolkit pools them.
     """
     indices = sorted(set().union(*[set(h) for h in per_variant.values()])) if per_variant else []
+    if executor == "local" and sum(len(h) for hyps in per_variant.values() for h in hyps.values()) < \
+            _PARALLEL_MIN_HYPOTHESES:
+        workers = 1
     # At least a few chunks per worker balance uneven scenes.
     n_chunks = max(4 * workers if workers > 1 else 1, -(-len(indices) // _CHUNK_SCENES))
     chunks = [list(c) for c in np.array_split(indices, max(1, min(len(indices), n_chunks))) if len(c)]

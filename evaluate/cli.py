@@ -61,7 +61,8 @@ def _parser():
     s.add_argument("--data", type=Path, required=True,
                    help="binsim dataset (.h5) or BOP dataset directory (root or split folder)")
     s.add_argument("--config", type=Path, help="bench config YAML for the operating point")
-    s.add_argument("--workers", type=int, help="scoring processes, one CPU each (default 1)")
+    s.add_argument("--workers", type=int, help="scoring processes, one CPU each (default: the bench config's, "
+                                               "else all CPUs; one for fewer than 5000 hypotheses)")
     s.add_argument("--quiet", action="store_true", help="no progress bar (there is none when stderr is not a terminal)")
 
     sub.add_parser("list", help="list the available estimators and change-inference methods")
@@ -218,8 +219,8 @@ def cmd_score(args):
         bars[0].update(n)
 
     try:
-        summary = score_results(args.data, csvs, OperatingPoint.from_config(cfg), workers=args.workers or 1,
-                                progress=progress)
+        summary = score_results(args.data, csvs, OperatingPoint.from_config(cfg),
+                                workers=args.workers or cfg["workers"] or parallel.available_cpus(), progress=progress)
     finally:
         for bar in bars:
             bar.close()
