@@ -138,6 +138,23 @@ def exit_with_parent():
     threading.Thread(target=_exit_when_parent_ends, daemon=True).start()
 
 
+@contextlib.contextmanager
+def starting_workers():
+    """Worker processes started in this block begin life with SIGINT blocked, until :func:`exit_with_parent`.
+
+    A spawned child imports for seconds before it can ignore Ctrl-C, and its start-up data
+    is written to it meanwhile; a terminal's Ctrl-C then printed a traceback from the
+    middle of its imports, or of a half-written start-up. The signal mask survives exec,
+    so the child starts with SIGINT blocked, and this process holds its own Ctrl-C until
+    the child is started: it is raised when the block ends, never lost.
+    """
+    held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, held)
+
+
 def _init_worker(fn, shared):
     exit_with_parent()
     _shared["call"] = fn, shared
@@ -168,12 +185,17 @@ def _bounded(items, limit, submit, first_done, result, cancel):
             cancel(handle)
 
 
+def _submit(pool, item):
+    with starting_workers():  # the pool starts its processes on submit
+        return pool.submit(_call, item)
+
+
 def _processes(fn, shared, items, workers):
     ctx = multiprocessing.get_context("spawn")
 
     with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=(fn, shared)) as pool:
         try:
-            yield from _bounded(items, workers * _INFLIGHT_PER_WORKER, lambda item: pool.submit(_call, item),
+            yield from _bounded(items, workers * _INFLIGHT_PER_WORKER, lambda item: _submit(pool, item),
                                 lambda futures: wait(futures, return_when=FIRST_COMPLETED)[0],
                                 lambda future: future.result(), lambda future: future.cancel())
         except BaseException:  # Ctrl-C, a failed task: the workers ignore SIGINT, so stop them here

@@ -29,7 +29,7 @@ import numpy as np
 
 from . import estimators as est_mod
 from .estimators.icp import refine
-from .estimators.preprocess import crop_scene
+from .estimators.preprocess import bin_margin, crop_scene
 from .matching import cost_matrix
 
 def fit_job(job, objects):
@@ -155,7 +155,7 @@ def estimate_scene(job, fitted, scene, config):
         of ``[object, T (4x4 nested lists, m), score]``; ``misses``: {object: calls that
         returned no pose} of a single-pose estimator ({} for a multi-pose one).
     """
-    scene = crop_scene(scene, config)
+    scene = crop_scene(scene, config, bin_margin(model for _, model, _ in fitted.values()))
     out = {"index": scene.index, "status": "ok", "time": 0.0, "icp_time": 0.0, "hyps": [], "icp_hyps": [],
            "misses": {}}
     for name, (estimator, model, variant) in fitted.items():

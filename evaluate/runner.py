@@ -23,7 +23,7 @@ from pathlib import Path
 
 from binsim import dataset as ds_mod
 from binsim.errors import UsageError
-from binsim.parallel import exit_with_parent
+from binsim.parallel import exit_with_parent, starting_workers
 
 from . import change_tasks, protocols
 from .results import write_json
@@ -118,7 +118,8 @@ class _Worker:
         ctx = multiprocessing.get_context("spawn")
         self.conn, child = ctx.Pipe()
         self.proc = ctx.Process(target=_serve, args=(child, jobs), daemon=True)
-        self.proc.start()
+        with starting_workers():
+            self.proc.start()
         child.close()
         # Until it is ready, ``started`` times the fit (from the worker's "fitting" message).
         self.task, self.started, self.ready, self.fit_time = None, None, False, None

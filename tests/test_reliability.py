@@ -145,13 +145,12 @@ def _group_ctrl_c(argv, started, cwd):
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=60)
-    time.sleep(0.5)
-    try:
-        os.killpg(proc.pid, 0)
-        left = True
-    except ProcessLookupError:
-        left = False
-    return proc.returncode, err, left
+    left = subprocess.run(["ps", "-o", "pid=,args=", "-g", str(proc.pid)], capture_output=True, text=True).stdout
+    deadline = time.time() + 10  # the workers see their parent's end within their watcher's wait
+    while left.strip() and time.time() < deadline:
+        time.sleep(0.2)
+        left = subprocess.run(["ps", "-o", "pid=,args=", "-g", str(proc.pid)], capture_output=True, text=True).stdout
+    return proc.returncode, err, left.strip()
 
 
 def test_ctrl_c_to_the_process_group_stops_the_workers_with_one_line(tmp_path, tiny_data):
@@ -162,7 +161,7 @@ def test_ctrl_c_to_the_process_group_stops_the_workers_with_one_line(tmp_path, t
     argv[argv.index("--workers") + 1] = "2"
     code, err, left = _group_ctrl_c(argv, lambda: len(list(Path(f"{out}.parts").glob("scene_*.h5"))) >= 2, tmp_path)
     assert (code, err.strip().splitlines(), left) == (
-        130, ["binsim: interrupted; finished scenes are kept, rerun with --resume"], False), err
+        130, ["binsim: interrupted; finished scenes are kept, rerun with --resume"], ""), err
     run = tmp_path / "run"
     argv = [sys.executable, "-m", "evaluate.cli", "run", "ppf", "--data", str(tiny_data), "--out", str(run),
             "--workers", "2", "--quiet"]
@@ -170,7 +169,7 @@ def test_ctrl_c_to_the_process_group_stops_the_workers_with_one_line(tmp_path, t
     code, err, left = _group_ctrl_c(argv, lambda: progress.exists() and progress.read_text().count("\n") >= 1,
                                     tmp_path)
     assert (code, err.strip().splitlines(), left) == (
-        130, ["bench: interrupted; finished scenes are kept, rerun with --resume"], False), err
+        130, ["bench: interrupted; finished scenes are kept, rerun with --resume"], ""), err
 
 
 # 5. Temporaries and failed starts.

@@ -38,15 +38,33 @@ def crop_to_bin(points, T_world_camera, inner, margin=BIN_MARGIN):
     return (np.abs(w[:, 0]) < half_x) & (np.abs(w[:, 1]) < half_y) & (w[:, 2] > margin)
 
 
-def crop_scene(scene, config):
+def bin_margin(models):
+    """The crop margin for parts as thin as ``models``: :data:`BIN_MARGIN`, or 40 % of the thinnest part's
+    thickness (smallest oriented-box extent, metres) if that is less: a 2 mm disk lying flat lies wholly
+    within 5 mm of the floor and would be cropped away.
+
+    Parameters
+    ----------
+    models : iterable of StoredObject
+    """
+    import trimesh
+
+    thinnest = min((float(np.min(trimesh.bounds.oriented_bounds(np.asarray(m.mesh_vertices))[1]))
+                    for m in models), default=np.inf)
+    return min(BIN_MARGIN, 0.4 * thinnest)
+
+
+def crop_scene(scene, config, margin=BIN_MARGIN):
     """The scene restricted to points inside the bin interior (floor and walls removed), or above the table.
 
     A dataset without a bin in its config (a BOP dataset not made by binsim) keeps all points.
+    ``margin`` is :func:`crop_to_bin`'s (see :func:`bin_margin`).
     """
     if "bin" not in config:
         return scene
     table = config.get("layout", {}).get("type") == "table"  # format-2 configs have no layout: a bin
-    keep = crop_to_bin(scene.points, scene.T_world_camera, config["table"]["size"] if table else config["bin"]["inner"])
+    keep = crop_to_bin(scene.points, scene.T_world_camera, config["table"]["size"] if table else config["bin"]["inner"],
+                       margin)
     return replace(scene, points=scene.points[keep], pixel=scene.pixel[keep])
 
 
