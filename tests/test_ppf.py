@@ -64,6 +64,19 @@ def test_every_part_of_a_clean_scene_is_found_within_one_step_and_one_bin(conrod
         assert first.any(axis=1).all() and len(set(first.argmax(axis=1))) == seen.sum()
 
 
+def test_max_reference_points_caps_the_voting(conrod, scene, monkeypatch):
+    from evaluate.estimators import ppf_kernels
+
+    used = []
+    real = ppf_kernels.vote
+    monkeypatch.setattr(ppf_kernels, "vote", lambda points, normals, refs, *a: used.append(len(refs)) or
+                        real(points, normals, refs, *a))
+    params = estimator_params("ppf", "conrod")
+    make("ppf", **params).fit(conrod).estimate(scene)
+    make("ppf", **{**params, "max_reference_points": 40}).fit(conrod).estimate(scene)
+    assert used[0] > 40 >= used[1] > 0  # the thesis' interval alone, then the cap
+
+
 def test_same_input_same_hypotheses(conrod, scene):
     params = {**estimator_params("ppf+icp", "crankshaft"), "n_poses": 5}
     a = make("ppf", **params).fit(conrod).estimate(scene)

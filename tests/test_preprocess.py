@@ -4,8 +4,11 @@ import numpy as np
 import pytest
 import trimesh
 
+from binsim.paths import CAD_DIR
+
 from evaluate.estimators.features import fpfh, open3d_fpfh
-from evaluate.estimators.preprocess import crop_to_bin, normal_aware_voxel_grid, scene_cloud, scene_normals
+from evaluate.estimators.preprocess import (bin_margin, crop_to_bin, normal_aware_voxel_grid, scene_cloud,
+                                           scene_normals)
 
 
 def _look_down(height):
@@ -14,6 +17,21 @@ def _look_down(height):
     T[:3, :3] = np.diag([1.0, -1.0, -1.0])
     T[:3, 3] = [0, 0, height]
     return T
+
+
+def test_a_part_thinner_than_the_bin_margin_is_not_cropped_away_with_the_floor():
+    from types import SimpleNamespace
+
+    disk = trimesh.creation.cylinder(radius=0.03, height=0.002, sections=64)  # 2 mm, lying flat
+    conrod = trimesh.load(CAD_DIR / "conrod.stl")
+    conrod.apply_scale(1e-3)
+    margin = bin_margin([SimpleNamespace(mesh_vertices=disk.vertices)])
+    assert np.isclose(margin, 0.0008) and bin_margin([SimpleNamespace(mesh_vertices=conrod.vertices)]) == 0.005
+    T = _look_down(1.5)
+    world = np.array([[0.0, 0.0, 0.0002], [0.0, 0.0, 0.0019]])  # the floor (noise), the disk's top face
+    camera = (world - T[:3, 3]) @ T[:3, :3]
+    assert crop_to_bin(camera, T, [0.8, 0.6, 0.3], margin=margin).tolist() == [False, True]
+    assert crop_to_bin(camera, T, [0.8, 0.6, 0.3]).tolist() == [False, False]  # the fixed 5 mm took it all
 
 
 def test_crop_to_bin_drops_floor_and_walls_keeps_parts_above_the_rim():
