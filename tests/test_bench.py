@@ -172,3 +172,9 @@ def test_resettled_protocol_makes_one_pick_per_frame_of_a_pick_sequence(tmp_path
     for s in summaries.values():
         assert 0 <= s["variants"]["fgr"]["objects"]["conrod"]["precision"] <= 1
     assert "picks correct" in (tmp_path / "resettled" / "summary.md").read_text()
+
+
+def test_results_files_are_named_as_bop_toolkit_parses_them():
+    # METHOD_DATASET-SPLIT.csv: bop_toolkit splits at "_" and "-", so the dataset's name loses them.
+    assert bench._csv_name("ppf+icp", Path("datasets/my_bin-2.h5")) == "ppf-icp_mybin2-test.csv"
+    assert bench._csv_name("fgr", Path("datasets/conrod.h5")) == "fgr_conrod-test.csv"
