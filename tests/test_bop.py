@@ -355,7 +355,7 @@ def test_test_targets_count_only_instances_at_least_10_percent_visible(tmp_path)
     from conftest import tiny_config
 
     h5 = tmp_path / "crowded.h5"
-    generate(make_setup(tiny_config("bin.inner=[0.3, 0.25, 0.2]", "rgb=false", count=(14, 14)),
+    generate(make_setup(tiny_config("seed=2", "bin.inner=[0.3, 0.25, 0.2]", "rgb=false", count=(30, 30)),
                         [load_object("conrod", n_points=256)]), h5, 2)
     bop_write.export(h5, tmp_path / "bop")
     targets = _json(tmp_path / "bop" / "test_targets_bop19.json")
