@@ -41,7 +41,8 @@ def bop_name(name):
     return re.sub(r"[-_]", "", name)
 
 
-def dataset_params_entry(name, obj_ids, symmetric_ids, scene_ids, im_size, depth_range, delta=VSD_DELTA):
+def dataset_params_entry(name, obj_ids, symmetric_ids, scene_ids, im_size, depth_range, split="test",
+                         delta=VSD_DELTA):
     """What to add to bop_toolkit to register a dataset, as Python lines to paste.
 
     Parameters
@@ -55,6 +56,8 @@ def dataset_params_entry(name, obj_ids, symmetric_ids, scene_ids, im_size, depth
         Image width and height [px].
     depth_range : (float, float)
         Range of the camera-object distances [mm].
+    split : str
+        The split folder (``test``, ``val``, ``test_TYPE``, ...).
     delta : float
         VSD's visibility tolerance [mm].
 
@@ -63,7 +66,7 @@ def dataset_params_entry(name, obj_ids, symmetric_ids, scene_ids, im_size, depth
     str
     """
     return f"""# Registering the binsim export {name!r} with bop_toolkit (written by binsim export-bop).
-# The dataset folder must be named {name!r} in BOP_PATH; results files {{METHOD}}_{name}-test.csv.
+# The dataset folder must be named {name!r} in BOP_PATH; results files {{METHOD}}_{name}-{split.replace("_", "-")}.csv.
 
 # bop_toolkit_lib/dataset_params.py, get_model_params(): one entry in obj_ids, one in symmetric_obj_ids
         "{name}": {list(obj_ids)},
@@ -73,7 +76,7 @@ def dataset_params_entry(name, obj_ids, symmetric_ids, scene_ids, im_size, depth
     elif dataset_name == "{name}":
         p["scene_ids"] = {list(scene_ids)}
         p["im_size"] = ({im_size[0]}, {im_size[1]})
-        if split == "test":
+        if split == "{split.split("_")[0]}":
             p["depth_range"] = ({depth_range[0]:.2f}, {depth_range[1]:.2f})  # Range of camera-object distances.
 
 # scripts/eval_bop19_pose.py (and eval_calc_errors.py): an entry in "vsd_deltas"
@@ -210,7 +213,7 @@ def _write_dataset(data, root, split, progress, bop_id):
         bop_id, sorted(ids.values()), sorted(ids[n] for n, o in data.objects.items()
                                            if o.symmetries.get("discrete") or o.symmetries.get("continuous")),
         list(range(len(sequences))), (cam["width"], cam["height"]),
-        (min(distances, default=0.0) * MM, max(distances, default=0.0) * MM))
+        (min(distances, default=0.0) * MM, max(distances, default=0.0) * MM), split)
     (root / ENTRY).write_text(entry)
     files = [p for p in root.rglob("*") if p.is_file()]
     return {"scenes": len(sequences), "images": images, "instances": instances, "files": len(files),
