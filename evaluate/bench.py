@@ -287,8 +287,9 @@ def _score_chunk(job, chunk):
                 for i in chunk}
 
 
-# Scenes per scoring task at most: tasks report progress, and each rebuilds the object tables (milliseconds).
-_CHUNK_SCENES = 5
+# Scoring tasks per run (scenes permitting): each reports progress when done, and each opens the
+# dataset and builds the object tables again (milliseconds for a .h5 file).
+_SCORE_TASKS = 20
 # Below this many hypotheses one process scores faster than starting local workers (seconds of imports each).
 _PARALLEL_MIN_HYPOTHESES = 5000
 
@@ -321,7 +322,7 @@ def score_variants(data_path, per_variant, op=OperatingPoint(), workers=1, execu
             _PARALLEL_MIN_HYPOTHESES:
         workers = 1
     # At least a few chunks per worker balance uneven scenes.
-    n_chunks = max(4 * workers if workers > 1 else 1, -(-len(indices) // _CHUNK_SCENES))
+    n_chunks = max(4 * workers, _SCORE_TASKS)
     chunks = [list(c) for c in np.array_split(indices, max(1, min(len(indices), n_chunks))) if len(c)]
     by_scene = {}
     for chunk, part in parallel.imap_unordered(_score_chunk, (data_path, per_variant, op), chunks, workers,
