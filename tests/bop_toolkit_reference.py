@@ -170,11 +170,12 @@ def main(toolkit, python):
 
 
 def scene_gt_digest(root):
-    """SHA-256 over the export's scene_gt.json files: the test's regenerated export must be the one scored."""
+    """SHA-256 of the export's ground-truth poses and test targets (what MSSD, MSPD and the counts depend on):
+    the test's regenerated export must be the one bop_toolkit scored."""
     import hashlib
 
     h = hashlib.sha256()
-    for path in sorted(Path(root).glob("test/*/scene_gt.json")):
+    for path in [*sorted(Path(root).glob("test/*/scene_gt.json")), Path(root) / "test_targets_bop19.json"]:
         h.update(path.read_bytes())
     return h.hexdigest()
 
