@@ -286,7 +286,9 @@ def _write_image(scene, im_id, folder, ids, meshes):
     gt, gt_info = [], []
     for k, name in enumerate(scene.gt_object):
         mask = silhouette(camera, meshes[name], scene.gt_T_camera_object[k])
-        visib = scene.instance == k  # binsim: where the sensor returned this part (dropouts excluded)
+        # Where the sensor returned this part (dropouts excluded), inside its silhouette as BOP's
+        # mask_visib is: lateral jitter labels a few returns just outside it (binsim.sensors.apply).
+        visib = (scene.instance == k) & mask
         _write_png(folder / "mask" / f"{im_id:06d}_{k:06d}.png", mask.astype(np.uint8) * 255)
         _write_png(folder / "mask_visib" / f"{im_id:06d}_{k:06d}.png", visib.astype(np.uint8) * 255)
         R, t = pose_to_bop(scene.gt_T_camera_object[k])

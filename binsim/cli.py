@@ -292,7 +292,7 @@ def cmd_sensors(args):
 def cmd_export_bop(args):
     from tqdm import tqdm
 
-    from .bop_write import DEPTH_SCALE, export
+    from .bop_write import DEPTH_SCALE, ENTRY, export
 
     bars = []  # made at the first scene, so that refused input prints no bar
 
@@ -313,6 +313,8 @@ def cmd_export_bop(args):
     print(f"wrote {args.out_dir} ({stats['size_bytes'] / 1e6:.1f} MB, {stats['files']} files): "
           f"{stats['scenes']} scenes, {stats['images']} images with {stats['instances']} instances in "
           f"{args.split}/; depth_scale {DEPTH_SCALE} mm, {'rgb' if stats['rgb'] else 'no rgb'}")
+    print(f"\nbop_toolkit knows it as {stats['bop_name']!r} once these lines are added to its dataset_params.py "
+          f"(also in {args.out_dir / ENTRY}):\n\n{stats['dataset_params']}")
 
 
 def cmd_view(args):

@@ -32,6 +32,9 @@ BENCH_RULES = {
     **operating_point.RULES,
 }
 
+# How a scene's answer is counted in a summary: "no pose" is an answer without a single pose.
+SCENE_STATUSES = ("ok", "no pose", "error", "timeout")
+
 
 def load_bench_config(path=None):
     """The benchmark config (``configs/bench/default.yaml`` fields), validated."""
@@ -231,9 +234,12 @@ def run_benchmark(names, data_path, out_dir, scenes=None, workers=1, timeout=Non
                                **({"error": found[i]["error"]} if "error" in found[i] else {}),
                                **({"misses": found[i]["misses"]} if found[i].get("misses") else {})}
                            for i in indices}})
-            statuses = [found[i]["status"] for i in indices]
+            # A scene answered without a single pose is not "ok": a single-pose estimator that never
+            # finds its part would otherwise look healthy.
+            statuses = ["no pose" if found[i]["status"] == "ok" and not found[i][key] else found[i]["status"]
+                        for i in indices]
             figures[v] = {"seconds_per_scene": float(np.mean([found[i][tkey] for i in indices])),
-                          "scenes": {s: statuses.count(s) for s in ("ok", "error", "timeout")}}
+                          "scenes": {s: statuses.count(s) for s in SCENE_STATUSES}}
             if not est_mod.spec(base).multi_pose:
                 figures[v]["misses"] = {o: sum(found[i].get("misses", {}).get(o, 0) for i in indices)
                                         for o in objects}
@@ -341,7 +347,7 @@ def summary_table(summary):
     op = summary["operating_point"]
     head = ("| estimator | part | top-1 recall | total recall, Hungarian | total recall, greedy "
             "| total Hungarian, all instances | total greedy, all instances | AR_MSSD | AR_MSPD | AR_VSD | AR "
-            "| median te mm | median re ° | s/scene | misses | picks correct | invalid | scenes ok/err/timeout |\n"
+            "| median te mm | median re ° | s/scene | misses | picks correct | invalid | scenes ok/no pose/err/timeout |\n"
             + "|---" * 18 + "|")
     rows, nan = [], float("nan")  # summaries written before the all-instance figures lack them
     for v, s in summary["variants"].items():
@@ -355,7 +361,7 @@ def summary_table(summary):
                         f"{r.get('ar', nan):.3f} | {r['median_te']:.1f} | {r['median_re']:.1f} | "
                         f"{s.get('seconds_per_scene', nan):.2f} | {s.get('misses', {}).get(o, '-')} | {picks} | "
                         f"{r.get('invalid', '-')} | "
-                        f"{sc.get('ok', '-')}/{sc.get('error', '-')}/{sc.get('timeout', '-')} |")
+                        f"{'/'.join(str(sc.get(k, '-')) for k in SCENE_STATUSES)} |")
     counted = "; ".join(f"{o} {r['instances']} of {r.get('instances_all', '?')}"
                         for o, r in next(iter(summary["variants"].values()), {"objects": {}})["objects"].items())
     note = (f"\nCorrect: te < {op['tau_trans_mm']:g} mm and re < {op['tau_rot_deg']:g}° (symmetry-aware). "

@@ -25,12 +25,20 @@ def test_a_bad_scene_costs_one_scene_not_the_run(tiny_data, tmp_path, plugins, n
     summary = bench.run_benchmark([name], tiny_data, tmp_path, timeout=6, with_icp=False)
     sidecar = json.loads(next(tmp_path.glob(f"{name}_*.json")).read_text())
     assert {i: s["status"] for i, s in sidecar["scenes"].items()} == {"0": "ok", "1": status, "2": "ok"}
-    assert summary["variants"][name]["scenes"] == {"ok": 2, "error": int(status == "error"),
+    assert summary["variants"][name]["scenes"] == {"ok": 2, "no pose": 0, "error": int(status == "error"),
                                                    "timeout": int(status == "timeout")}
     if name == "faulty":
         assert "estimator exploded" in sidecar["scenes"]["1"]["error"]
     rows = results.read_bop_csv(next(tmp_path.glob(f"{name}_*.csv")))
     assert sorted({r["scene_id"] for r in rows}) == [0, 2]
+
+
+def test_a_scene_answered_without_any_pose_is_counted_as_no_pose(tiny_data, tmp_path, plugins):
+    summary = bench.run_benchmark(["blind"], tiny_data, tmp_path, with_icp=False)
+    figures = summary["variants"]["blind"]
+    assert figures["scenes"] == {"ok": 0, "no pose": 3, "error": 0, "timeout": 0}
+    assert figures["misses"]["conrod"] == 9  # pick-and-remove asks once per part: 3 parts a scene
+    assert "| 0/3/0/0 |" in (tmp_path / "summary.md").read_text()
 
 
 def test_run_writes_bop_results_scores_and_resumes(tiny_data, tmp_path):
@@ -43,7 +51,7 @@ def test_run_writes_bop_results_scores_and_resumes(tiny_data, tmp_path):
     assert len(progress) == 3  # scenes 0 and 1 were not estimated again
     for variant in ("ppf", "ppf+icp"):
         r = full["variants"][variant]
-        assert r["scenes"] == {"ok": 3, "error": 0, "timeout": 0}
+        assert r["scenes"] == {"ok": 3, "no pose": 0, "error": 0, "timeout": 0}
         assert 0.5 <= r["objects"]["conrod"]["total"] <= 1.0  # clean, fully visible parts
     csv = tmp_path / "ppf_conrod-test.csv"
     header = csv.read_text().splitlines()[0]
@@ -104,8 +112,9 @@ def test_scene_ranges():
 
 @pytest.mark.parametrize("mutual", [True, False])
 def test_pick_and_remove_goes_on_until_no_instance_is_left(tiny_data, tmp_path, mutual):
-    # Algorithm 5's mutual filter leaves FGR nothing to register on these tiny clouds: every call
-    # is a miss; without it some calls return a pose. Either way each instance is picked or missed once.
+    # Algorithm 5's mutual filter leaves FGR little to register on these tiny clouds (on the piles
+    # before exact contact, nothing: every call missed); without it some calls return a pose. Either
+    # way each instance is picked or missed once.
     params = tmp_path / "fgr.yaml"
     params.write_text(f"defaults: {{mutual_filter: {str(mutual).lower()}}}\nparts: {{}}\n")
     summary = bench.run_benchmark(["fgr"], tiny_data, tmp_path / "run", with_icp=False, params_files=[params])
@@ -115,7 +124,7 @@ def test_pick_and_remove_goes_on_until_no_instance_is_left(tiny_data, tmp_path, 
         picks[r["scene_id"]] = picks.get(r["scene_id"], 0) + 1
     misses = {int(i): s.get("misses", {}).get("conrod", 0) for i, s in sidecar["scenes"].items()}
     assert all(picks.get(i, 0) + misses[i] == 3 for i in range(3))  # 3 conrods per scene
-    assert (sum(misses.values()) == 9) == mutual
+    assert mutual or sum(misses.values()) < 9
     figures = summary["variants"]["fgr"]
     assert figures["misses"] == {"conrod": sum(misses.values())}
     conrod = figures["objects"]["conrod"]

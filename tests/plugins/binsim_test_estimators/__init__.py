@@ -74,3 +74,18 @@ class BadPoses(Faulty):
         if scene.index != self.bad_scene:
             return good
         return good + [Hypothesis(np.full((4, 4), np.nan), 0.9), Hypothesis(np.diag([1.0, 1.0, -1.0, 1.0]), 0.8)]
+
+
+class Blind(Estimator):
+    """A single-pose estimator that never finds its part: every call returns no pose."""
+
+    multi_pose = False
+
+    def __init__(self, seed=0):
+        self.seed = seed
+
+    def fit(self, model):
+        return self
+
+    def estimate(self, scene):
+        return []
