@@ -228,10 +228,11 @@ def _anchor_indices(pts, n):
     return np.array(idx)
 
 
-def _sym_max_dist(pts, R_est, t_est, R_gt, t_gt, syms, pair, sym):
-    """MSSD's inner term for pair ``pair[i]`` under symmetry ``sym[i]``, as bop_toolkit; (n,).
+def _sym_max_dist(pts, R_est, t_est, R_gt, t_gt, syms, pair, sym, place=_transform):
+    """MSSD's (or MSPD's) inner term for pair ``pair[i]`` under symmetry ``sym[i]``, as bop_toolkit; (n,).
 
-    max over ``pts`` of ||(R_est p + t_est) - (R_gt S_R p + R_gt S_t + t_gt)||.
+    max over ``pts`` of |place(p; R_est, t_est) - place(p; R_gt S_R, R_gt S_t + t_gt)|, ``place(pts, R, t)``
+    the posed points (MSSD, the unit of ``t``) or their projections (MSPD, px).
     """
     out = np.empty(len(pair))
     step = max(1, _CHUNK // len(pts))
@@ -239,7 +240,7 @@ def _sym_max_dist(pts, R_est, t_est, R_gt, t_gt, syms, pair, sym):
         p, s = pair[a:a + step], sym[a:a + step]
         R_sym = R_gt[p] @ syms[s, :3, :3]
         t_sym = np.einsum("nij,nj->ni", R_gt[p], syms[s, :3, 3]) + t_gt[p]
-        diff = _transform(pts, R_est[p], t_est[p]) - _transform(pts, R_sym, t_sym)
+        diff = place(pts, R_est[p], t_est[p]) - place(pts, R_sym, t_sym)
         out[a:a + step] = np.max(_norm(diff), axis=1)
     return out
 
@@ -378,19 +379,6 @@ def _project(pts, K, R, t):
     return x[..., :2] / x[..., 2:]
 
 
-def _sym_max_proj_dist(pts, K, R_est, t_est, R_gt, t_gt, syms, pair, sym):
-    """MSPD's inner term for pair ``pair[i]`` under symmetry ``sym[i]``, as bop_toolkit; (n,) px."""
-    out = np.empty(len(pair))
-    step = max(1, _CHUNK // len(pts))
-    for a in range(0, len(pair), step):
-        p, s = pair[a:a + step], sym[a:a + step]
-        R_sym = R_gt[p] @ syms[s, :3, :3]
-        t_sym = np.einsum("nij,nj->ni", R_gt[p], syms[s, :3, 3]) + t_gt[p]
-        diff = _project(pts, K, R_est[p], t_est[p]) - _project(pts, K, R_sym, t_sym)
-        out[a:a + step] = np.max(_norm(diff), axis=1)
-    return out
-
-
 def mspd_batch(R_est, t_est, R_gt, t_gt, K, pts, syms, max_error=np.inf):
     """Maximum Symmetry-aware Projection Distance of many pose pairs at once.
 
@@ -439,7 +427,8 @@ def mspd_batch(R_est, t_est, R_gt, t_gt, K, pts, syms, max_error=np.inf):
         gap = _project(anchors, K, R_est[pairs], t_est[pairs])[:, None] - _project(anchors, K, R_sym, t_sym)
         bound = np.max(_norm(gap), axis=2)  # (p, S)
         out[pairs] = _min_over_symmetries(
-            bound, lambda p, s: _sym_max_proj_dist(pts, K, R_est, t_est, R_gt, t_gt, syms, pairs[p], s), max_error)
+            bound, lambda p, s: _sym_max_dist(pts, R_est, t_est, R_gt, t_gt, syms, pairs[p], s,
+                                              place=lambda q, R, t: _project(q, K, R, t)), max_error)
     return out
 
 
