@@ -170,7 +170,7 @@ def test_ray_bench_matches_local_and_isolates_a_crash(local_ray, serial, tmp_pat
     monkeypatch.setattr(est_mod, "_REGISTRY", dict(est_mod._REGISTRY))
     summary = bench.run_benchmark(["crashing"], serial, tmp_path / "crash", timeout=30, with_icp=False,
                                   executor="ray")
-    assert summary["variants"]["crashing"]["scenes"] == {"ok": N - 1, "error": 1, "timeout": 0}
+    assert summary["variants"]["crashing"]["scenes"] == {"ok": N - 1, "no pose": 0, "error": 1, "timeout": 0}
 
 
 def test_killed_ray_run_resumes_to_the_serial_dataset(serial_cli, tmp_path):

@@ -256,7 +256,7 @@ class PPF(Estimator):
                  cluster_rotation_deg=15.0, n_poses=15, diameter_pairing=True, neighbour_bins=True,
                  vote_flags=True, icp=False, rescore=True, filter=False, filter_threshold_mm=10.0,
                  symmetric_clustering=True, suppress_duplicates=True, normal_radius=0.5, normal_max_nn=30,
-                 icp_iterations=10, icp_distance=1.0, scene_voxel=0.33, max_reference_points=None, seed=0):
+                 icp_iterations=10, icp_distance=1.0, scene_voxel=0.33, max_reference_points=4000, seed=0):
         self.sampling_rate = sampling_rate
         self.n_angles = n_angles
         self.scene_ref_interval = scene_ref_interval
