@@ -107,10 +107,12 @@ class Geometric(ChangeEstimator):
       noise at 0.75 m).
     plane_iterations : int
     height_margin : float
-      Points this far above the plane are objects, metres. 0.006: kinect-v1's 1/8 px disparity
+      Points this far above the plane are objects, metres. 0.005: kinect-v1's 1/8 px disparity
       steps are 2.9 mm at 1 m, and the table two steps up formed flat false clusters at a 4 mm
       margin (measured); the thinnest gear-set parts (the 8 mm bar and shaft lying down) keep
-      their tops above 6 mm.
+      3 mm of their tops above it. It was 6 mm while parts rested 1 mm above the table
+      (Bullet's margin, before exact contact): the shaft's top band then fell under the
+      cluster size in small images.
     cluster_eps : float
       DBSCAN neighbourhood, metres (0.008: under the 0.03 m default gap between parts, above the
       voxel diagonal).
@@ -139,7 +141,7 @@ class Geometric(ChangeEstimator):
       Open3D's RANSAC seed.
     """
 
-    def __init__(self, voxel_size=0.003, plane_distance=0.003, plane_iterations=1000, height_margin=0.006,
+    def __init__(self, voxel_size=0.003, plane_distance=0.003, plane_iterations=1000, height_margin=0.005,
                  cluster_eps=0.008, cluster_min_points=4, min_segment_points=50, distance_scale=0.02,
                  volume_weight=1.0, no_change_threshold=0.5, merged_threshold=0.2, onto_distance=0.04, seed=0):
         self.voxel_size = voxel_size
