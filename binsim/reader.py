@@ -154,6 +154,13 @@ class StoredObject:
         v = np.asarray(self.mesh_vertices, dtype=np.float64)
         return float(np.linalg.norm(v.max(axis=0) - v.min(axis=0)))
 
+    @functools.cached_property
+    def thickness(self):
+        """Smallest extent of the mesh's minimum-volume oriented bounding box, metres (computed once)."""
+        import trimesh
+
+        return float(np.min(trimesh.bounds.oriented_bounds(np.asarray(self.mesh_vertices, dtype=np.float64))[1]))
+
 
 def plain(x):
     """A value from HDF5 attributes or numpy as plain JSON data (arrays as lists, bytes and paths as str)."""

@@ -20,13 +20,18 @@ def _look_down(height):
 
 
 def test_a_part_thinner_than_the_bin_margin_is_not_cropped_away_with_the_floor():
-    from types import SimpleNamespace
+    from binsim.reader import StoredObject
+
+    def stored(mesh):
+        return StoredObject(name="part", mesh_vertices=mesh.vertices, mesh_faces=mesh.faces,
+                            model_points=mesh.vertices, model_normals=mesh.vertex_normals, diameter=0.0,
+                            symmetries={}, units_in="m", source_sha256="")
 
     disk = trimesh.creation.cylinder(radius=0.03, height=0.002, sections=64)  # 2 mm, lying flat
     conrod = trimesh.load(CAD_DIR / "conrod.stl")
     conrod.apply_scale(1e-3)
-    margin = bin_margin([SimpleNamespace(mesh_vertices=disk.vertices)])
-    assert np.isclose(margin, 0.0008) and bin_margin([SimpleNamespace(mesh_vertices=conrod.vertices)]) == 0.005
+    margin = bin_margin([stored(disk)])
+    assert np.isclose(margin, 0.0008) and bin_margin([stored(conrod)]) == 0.005
     T = _look_down(1.5)
     world = np.array([[0.0, 0.0, 0.0002], [0.0, 0.0, 0.0019]])  # the floor (noise), the disk's top face
     camera = (world - T[:3, 3]) @ T[:3, :3]

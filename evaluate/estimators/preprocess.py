@@ -40,18 +40,14 @@ def crop_to_bin(points, T_world_camera, inner, margin=BIN_MARGIN):
 
 def bin_margin(models):
     """The crop margin for parts as thin as ``models``: :data:`BIN_MARGIN`, or 40 % of the thinnest part's
-    thickness (smallest oriented-box extent, metres) if that is less: a 2 mm disk lying flat lies wholly
-    within 5 mm of the floor and would be cropped away.
+    thickness (:attr:`binsim.reader.StoredObject.thickness`, metres) if that is less: a 2 mm disk lying
+    flat lies wholly within 5 mm of the floor and would be cropped away.
 
     Parameters
     ----------
     models : iterable of StoredObject
     """
-    import trimesh
-
-    thinnest = min((float(np.min(trimesh.bounds.oriented_bounds(np.asarray(m.mesh_vertices))[1]))
-                    for m in models), default=np.inf)
-    return min(BIN_MARGIN, 0.4 * thinnest)
+    return min(BIN_MARGIN, 0.4 * min((m.thickness for m in models), default=np.inf))
 
 
 def crop_scene(scene, config, margin=BIN_MARGIN):
