@@ -144,17 +144,24 @@ def _writing(path):
         raise named from None
 
 
-def _atomic_h5(path, fill):
-    """Write the HDF5 file ``path`` by ``fill(h5py.File)`` under a temporary name, then rename it."""
+def _atomic(path, write):
+    """Make ``path`` by ``write(temporary path)``, then rename it into place; a failed write names ``path``."""
     tmp = path.with_name(path.name + f".tmp{os.getpid()}")
     try:
         with _writing(path):
-            with h5py.File(tmp, "w") as f:
-                fill(f)
+            write(tmp)
             os.replace(tmp, path)
     finally:
         if tmp.exists():
             tmp.unlink()
+
+
+def _atomic_h5(path, fill):
+    """Write the HDF5 file ``path`` by ``fill(h5py.File)`` under a temporary name, then rename it."""
+    def write(tmp):
+        with h5py.File(tmp, "w") as f:
+            fill(f)
+    _atomic(path, write)
 
 
 def _atomic_bytes(path, data):
@@ -163,14 +170,7 @@ def _atomic_bytes(path, data):
     Small HDF5 files (shards, the run's meta file) are made in memory and written
     this way: HDF5 can crash the process when a write to a file fails (disk full).
     """
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    try:
-        with _writing(path):
-            tmp.write_bytes(data)
-            os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    _atomic(path, lambda tmp: tmp.write_bytes(data))
 
 
 def _h5_bytes(fill):
