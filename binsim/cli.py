@@ -171,7 +171,7 @@ def cmd_generate(args):
     from tqdm import tqdm
 
     from .dataset import WriteError
-    from .generate import generate, prepare
+    from .generate import MIN_VISIBLE, generate, prepare
 
     if not 1 <= args.scenes <= MAX_SCENES:
         raise UsageError(f"--scenes {args.scenes}: must be in 1..{MAX_SCENES:,} (more than any disk holds at "
@@ -226,7 +226,7 @@ def cmd_generate(args):
             print(f"  frames           {stats['frames']} states ({changes}), {captures} capture"
                   f"{'s' * (captures != 1)} each")
         for key, what in (("mostly_dropped", "more parts fell outside than stayed"),
-                          ("none_visible", "no part is at least 10% visible")):
+                          ("none_visible", f"no part is at least {MIN_VISIBLE:.0%} visible")):
             if stats[key]:
                 shown = ", ".join(map(str, sorted(stats[key])[:5])) + (", ..." if len(stats[key]) > 5 else "")
                 logging.getLogger("binsim").warning("scenes %s (%d of %d): %s; check the parts' size and units "

@@ -192,7 +192,6 @@ def _submit(pool, item):
 
 def _processes(fn, shared, items, workers):
     ctx = multiprocessing.get_context("spawn")
-
     with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=(fn, shared)) as pool:
         try:
             yield from _bounded(items, workers * _INFLIGHT_PER_WORKER, lambda item: _submit(pool, item),
