@@ -2,10 +2,10 @@
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
-from scipy.spatial import cKDTree
 
 from evaluate import _checks
 from evaluate.metrics import _transform
+from evaluate.nearest import mean_nearest
 
 
 def _cap(cap):
@@ -20,8 +20,8 @@ def cost_matrix(R_est, t_est, R_gt, t_gt, pts, cap=np.inf):
 
     The model points are posed by the estimate and by the ground truth; the cost is
     the mean, over the estimate-posed points, of the distance to the nearest
-    GT-posed point (a KD-tree per instance). Costs are capped: entries >= ``cap``
-    are returned as ``cap``, and pairs that provably reach it are not computed.
+    GT-posed point (exact, :func:`evaluate.nearest.mean_nearest`). Costs are capped:
+    entries >= ``cap`` are returned as ``cap``, and pairs stop once they provably reach it.
 
     Parameters
     ----------
@@ -51,41 +51,15 @@ def cost_matrix(R_est, t_est, R_gt, t_gt, pts, cap=np.inf):
     cost = np.full((len(R_est), len(R_gt)), cap)
     if cost.size == 0:
         return cost
-    # Lower bounds that skip most far pairs: the GT points lie in a ball around their
-    # centroid, and in the model's bounding box mapped by the GT pose. sv bounds how much
-    # a (nearly orthonormal) R_gt can stretch or shrink distances.
-    sv = np.linalg.svd(R_gt, compute_uv=False)
+    # The GT points lie in a ball around their centroid: pairs whose centroids are farther
+    # apart than the cap plus its radius cost at least the cap. sv bounds how much a
+    # (nearly orthonormal) R_gt can stretch distances.
     centre = pts.mean(axis=0)
-    radius = np.linalg.norm(pts - centre, axis=1).max() * sv[:, 0]
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    radius = np.linalg.norm(pts - centre, axis=1).max() * np.linalg.svd(R_gt, compute_uv=False)[:, 0]
     gap = np.linalg.norm(est.mean(axis=1)[:, None] - (R_gt @ centre + t_gt), axis=2) - radius  # (h, k)
-    m = len(pts)
-    for k in range(len(R_gt)):
-        rows = np.flatnonzero(gap[:, k] < cap)
-        if rows.size == 0:
-            continue
-        local = (est[rows] - t_gt[k]) @ np.linalg.inv(R_gt[k]).T
-        floor = sv[k, 2] * np.linalg.norm(np.maximum(np.maximum(lo - local, local - hi), 0.0), axis=2)
-        keep = floor.mean(axis=1) < cap
-        rows, floor = rows[keep], floor[keep]
-        if rows.size == 0:
-            continue
-        tree = cKDTree(_transform(pts, R_gt[k], t_gt[k]))
-        # Points provably farther than the cap are not queried, the rest only up to the cap;
-        # both kinds count as "far" (>= cap) until a pair turns out to need them exactly.
-        dist = np.full(floor.shape, np.inf)
-        ask = floor < cap
-        dist[ask] = tree.query(est[rows][ask], distance_upper_bound=cap)[0]
-        far = ~np.isfinite(dist)
-        n_far = far.sum(axis=1)
-        budget = m * cap - np.where(far, 0.0, dist).sum(axis=1)  # what the far points may add
-        below = n_far == 0
-        below[~below] = n_far[~below] * cap < budget[~below]
-        for r in np.flatnonzero(below & (n_far > 0)):
-            # One far point beyond this alone lifts the mean to the cap.
-            ub = budget[r] - (n_far[r] - 1) * cap
-            dist[r, far[r]] = tree.query(est[rows[r]][far[r]], distance_upper_bound=ub)[0]
-        cost[rows, k] = np.where(below, np.minimum(dist.mean(axis=1), cap), cap)
+    rows, cols = np.nonzero(gap < cap)
+    cost[rows, cols] = mean_nearest(est, rows, cols, _transform(pts, R_gt, t_gt), R_gt, t_gt, pts, cap,
+                                    margin=np.ptp(pts, axis=0).max())
     return cost
 
 
