@@ -22,6 +22,7 @@ from evaluate.estimators.icp import ICPRefined, refine
 from evaluate.estimators.pose_clustering import cluster_poses
 from evaluate.estimators.ppf_opencv import center_alpha
 from evaluate.estimators.preprocess import crop_to_bin
+from evaluate.registry import load
 
 
 def _cropped_scene(model, count, *sets):
@@ -338,7 +339,7 @@ def test_entry_point_plugin_is_found_through_package_metadata(tmp_path, monkeypa
 def test_config_defaults_are_the_class_defaults(name):
     import inspect
 
-    cls = ICPRefined if name == "icp" else estimators._load(spec(name).entry_point)
+    cls = ICPRefined if name == "icp" else load(spec(name).entry_point)
     signature = {k: p.default for k, p in inspect.signature(cls.__init__).parameters.items()
                  if k not in ("self", "estimator")}
     defaults = yaml.safe_load((estimators.params.CONFIG / f"{name}.yaml").read_text())["defaults"]

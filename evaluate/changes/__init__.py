@@ -9,13 +9,12 @@ model_4 (:mod:`.iaod`) and a colour-free geometric baseline (:mod:`.geometric`).
 ``docs/changes.md`` describes them step by step.
 """
 
-import importlib
-from dataclasses import dataclass, field
-from functools import reduce
+from dataclasses import dataclass
 
 from binsim.errors import UsageError
 from binsim.schema import check_keys, unknown
 
+from ..registry import Spec, load
 from .base import ChangeEstimator, ChangeInput, ChangeResult, Segment
 
 __all__ = ["ChangeEstimator", "ChangeInput", "ChangeResult", "ChangeSpec", "Segment", "UnknownMethodError",
@@ -27,24 +26,16 @@ class UnknownMethodError(UsageError):
 
 
 @dataclass(frozen=True)
-class ChangeSpec:
+class ChangeSpec(Spec):
     """
-    How to make a change method.
+    How to make a change method: a :class:`evaluate.registry.Spec` with
 
     Attributes
     ----------
-    name : str
-    entry_point : str
-      ``"module:Class"``, imported only by :func:`make`.
-    kwargs : dict
-      Parameters passed to the class, below the caller's overrides.
     captures : int
       Captures per state the method uses (the harness passes at least this many when it has them).
     """
 
-    name: str
-    entry_point: str
-    kwargs: dict = field(default_factory=dict)
     captures: int = 1
 
 
@@ -77,11 +68,6 @@ def spec(name):
     raise unknown(name, available(), what="change method", error=UnknownMethodError)
 
 
-def _load(entry_point):
-    module, _, attr = entry_point.partition(":")
-    return reduce(getattr, attr.split("."), importlib.import_module(module))
-
-
 def make(name, **params):
     """
     A new, unfitted change method.
@@ -105,7 +91,7 @@ def make(name, **params):
       For a parameter the method does not take (one line, naming the allowed ones).
     """
     s = spec(name)
-    cls = _load(s.entry_point)
+    cls = load(s.entry_point)
     params = {**s.kwargs, **params}
     check_keys(params, cls.param_names(), what="parameter", where=f"change method '{name}'")
     return cls(**params)

@@ -12,14 +12,13 @@ of its parameter file. Third-party estimators register under the entry-point gro
 which is read only when a name is not among the registered ones.
 """
 
-import importlib
-from dataclasses import dataclass, field
-from functools import reduce
+from dataclasses import dataclass
 from pathlib import Path
 
 from binsim.errors import UsageError
 from binsim.schema import check_keys, invalid, unknown
 
+from ..registry import Spec, load
 from .base import Hypothesis
 from .check import EstimatorCheckError, check_estimator
 from .params import file_params
@@ -37,17 +36,12 @@ class UnknownEstimatorError(UsageError):
 
 
 @dataclass(frozen=True)
-class EstimatorSpec:
+class EstimatorSpec(Spec):
     """
-    How to make an estimator.
+    How to make an estimator: a :class:`evaluate.registry.Spec` with
 
     Attributes
     ----------
-    name : str
-    entry_point : str
-      ``"module:Class"``, imported only by :func:`make`.
-    kwargs : dict
-      Parameters passed to the class, below the caller's overrides.
     multi_pose : bool
       True if one ``estimate`` call returns several hypotheses; False for
       single-pose estimators that the runner drives by pick-and-remove.
@@ -56,9 +50,6 @@ class EstimatorSpec:
       ``+icp`` variant sets it instead of wrapping the estimator.
     """
 
-    name: str
-    entry_point: str
-    kwargs: dict = field(default_factory=dict)
     multi_pose: bool = True
     icp_param: str | None = None
 
@@ -110,11 +101,6 @@ def _entry_points():
     from importlib.metadata import entry_points
 
     return {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP)}
-
-
-def _load(entry_point):
-    module, _, attr = entry_point.partition(":")
-    return reduce(getattr, attr.split("."), importlib.import_module(module))
 
 
 def available(plugins=False):
@@ -216,11 +202,11 @@ def make(name, **params):
     s = spec(name)
     icp = parse_name(name)[1]
     params = {**s.kwargs, **params}
-    cls = _load(s.entry_point)
+    cls = load(s.entry_point)
     if icp and s.icp_param:
         params[s.icp_param] = True
         icp = False
-    wrapper = _load(ICP_ENTRY_POINT) if icp else None
+    wrapper = load(ICP_ENTRY_POINT) if icp else None
     own = [k for k in wrapper.param_names() if k != "estimator"] if icp else []
     if hasattr(cls, "param_names"):  # plugins need not derive from base.Estimator
         check_keys(params, cls.param_names() + own, what="parameter", where=f"estimator '{name}'")
