@@ -8,6 +8,10 @@ from evaluate.metrics import _transform
 from evaluate.nearest import mean_nearest
 
 
+# Hypotheses posed at once by cost_matrix: about 50 MB of points at 1000 model points.
+_BLOCK = 2048
+
+
 def _cap(cap):
     cap = float(_checks.array(cap, "cap"))
     if np.isnan(cap) or cap <= 0:
@@ -47,7 +51,6 @@ def cost_matrix(R_est, t_est, R_gt, t_gt, pts, cap=np.inf):
     R_gt, t_gt = _checks.poses(R_gt, t_gt, "gt")
     pts = _checks.points(pts)
     cap = _cap(cap)
-    est = _transform(pts, R_est, t_est)  # (h, m, 3)
     cost = np.full((len(R_est), len(R_gt)), cap)
     if cost.size == 0:
         return cost
@@ -56,10 +59,14 @@ def cost_matrix(R_est, t_est, R_gt, t_gt, pts, cap=np.inf):
     # (nearly orthonormal) R_gt can stretch distances.
     centre = pts.mean(axis=0)
     radius = np.linalg.norm(pts - centre, axis=1).max() * np.linalg.svd(R_gt, compute_uv=False)[:, 0]
-    gap = np.linalg.norm(est.mean(axis=1)[:, None] - (R_gt @ centre + t_gt), axis=2) - radius  # (h, k)
-    rows, cols = np.nonzero(gap < cap)
-    cost[rows, cols] = mean_nearest(est, rows, cols, _transform(pts, R_gt, t_gt), R_gt, t_gt, pts, cap,
-                                    margin=np.ptp(pts, axis=0).max())
+    gt = _transform(pts, R_gt, t_gt)
+    # Hypotheses in blocks: the posed points of 100k hypotheses would take gigabytes.
+    for block in np.array_split(np.arange(len(R_est)), -(-len(R_est) // _BLOCK)):
+        est = _transform(pts, R_est[block], t_est[block])  # (b, m, 3)
+        gap = np.linalg.norm(est.mean(axis=1)[:, None] - (R_gt @ centre + t_gt), axis=2) - radius  # (b, k)
+        rows, cols = np.nonzero(gap < cap)
+        cost[block[rows], cols] = mean_nearest(est, rows, cols, gt, R_gt, t_gt, pts, cap,
+                                               margin=np.ptp(pts, axis=0).max())
     return cost
 
 
