@@ -57,7 +57,9 @@ def _parser():
     t.add_argument("--quiet", action="store_true", help="no progress bar")
 
     s = sub.add_parser("score", help="score a BOP results CSV (made by bench or elsewhere) against a dataset")
-    s.add_argument("results", type=Path, nargs="+", metavar="RESULTS.csv")
+    s.add_argument("results", type=Path, nargs="+", metavar="RESULTS.csv",
+                   help="BOP 2019 results files (scene_id,im_id,obj_id,score,R,t,time), each named "
+                        "METHOD_DATASET-SPLIT.csv or METHOD.csv, one per method")
     s.add_argument("--data", type=Path, required=True,
                    help="binsim dataset (.h5) or BOP dataset directory (root or split folder)")
     s.add_argument("--config", type=Path, help="bench config YAML for the operating point")
@@ -210,7 +212,13 @@ def cmd_score(args):
 
     cfg = load_bench_config(args.config)
     parallel.check_executor("local", args.workers)
-    csvs = {path.stem.split("_")[0]: path for path in args.results}  # BOP: METHOD_DATASET-SPLIT.csv
+    csvs = {}
+    for path in args.results:
+        method = path.stem.split("_")[0]  # BOP: METHOD_DATASET-SPLIT.csv
+        if method in csvs:
+            raise UsageError(f"results: {csvs[method]} and {path} both name method {method!r} "
+                             "(the part before the first '_'); score them in separate calls")
+        csvs[method] = path
     bars = []  # made when scoring starts, so that a refused file prints no bar
 
     def progress(n, total):

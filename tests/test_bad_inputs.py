@@ -327,6 +327,8 @@ CASES = [
     ("score-config", score("{dir}/short.csv", "--config", "{dir}/bench-tau.yaml"), "tau_trans"),
     ("score-config-binary", score("{dir}/short.csv", "--config", "{dir}/binary.yaml"), "binary.yaml"),
     ("score-no-data", ("bench", ["score", "{dir}/short.csv"]), "--data"),
+    ("score-same-method", ("bench", ["score", "{dir}/short.csv", "{dir}/short.csv", "--data", "{data}"]),
+     "both name method 'short'"),
     # bench tune
     ("tune-estimator", tune(est="fgrr"), "fgrr"),
     ("tune-variant", tune(est="fgr+icp"), "fgr+icp"),
