@@ -6,9 +6,9 @@ to the nearest ground-truth-posed one: millions of queries per scene against the
 same small point set in different poses. A KD-tree per instance (scipy's cKDTree)
 costs about 1 us per query, most of it for queries far from the surface, where the
 search visits many nodes. Here the queries go into the model's frame and descend an
-octree built once per call, whose leaves list the only model points whose Voronoi
-cells can meet the leaf (a handful, near or far); the distance itself is taken in
-the world frame, to the ground-truth-posed points. The loops are data-dependent
+octree built once per object (tens of milliseconds, then kept), whose leaves list
+the only model points whose Voronoi cells can meet the leaf (a few, near or far);
+the distance itself is taken in the world frame, to the ground-truth-posed points. The loops are data-dependent
 (a descent, a short scan, an early exit once the mean provably reaches the cap),
 which numpy cannot vectorise; numba compiles them once (cached on disk).
 
@@ -30,7 +30,7 @@ from numba import njit
 # its last split shortened it to at most SHRINK of its parent's: near a Voronoi vertex or a medial
 # surface (a bore's axis, the middle of a plate) many cells meet and splitting never shortens the lists.
 # MAX_NODES bounds the memory (40 bytes a node) whatever the points.
-LEAF = 8
+LEAF = 16
 SHORT = 64
 SHRINK = 0.8
 MAX_DEPTH = 12
