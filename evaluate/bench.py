@@ -1,5 +1,6 @@
 """The benchmark job: run estimators on a dataset, write BOP results, score, summarise."""
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -228,7 +229,7 @@ def run_benchmark(names, data_path, out_dir, scenes=None, workers=1, timeout=Non
                 "estimator": v, "params": made[v], "params_file": None if params_file is None else str(params_file),
                 "dataset": str(data_path), "dataset_sha256": sha,
                 "obj_ids": ids, "image_ids": {i: images[i] for i in indices}, "versions": vers,
-                "fit_time": run_meta[base]["fit_time"],
+                "fit_time": run_meta[base]["fit_time"] or _earlier_fit_time(csv.with_suffix(".json")),
                 "multi_pose": est_mod.spec(base).multi_pose, "protocol": jobs[base].get("protocol", "deleted"),
                 "scenes": {i: {"status": found[i]["status"], "time": found[i][tkey],
                                **({"error": found[i]["error"]} if "error" in found[i] else {}),
@@ -250,6 +251,14 @@ def run_benchmark(names, data_path, out_dir, scenes=None, workers=1, timeout=Non
     summary.update(dataset=str(data_path), dataset_sha256=sha, scenes=indices, versions=vers, protocol=protocol)
     write_summary(out_dir, summary)
     return summary
+
+
+def _earlier_fit_time(sidecar):
+    """The fit times an earlier session of a resumed run recorded: a resume with nothing left to do fits nothing."""
+    try:
+        return json.loads(Path(sidecar).read_text()).get("fit_time", {})
+    except (OSError, ValueError, AttributeError):
+        return {}
 
 
 def score_results(data_path, csvs, op=OperatingPoint(), scenes=None, workers=1, executor="local", progress=None):

@@ -49,6 +49,11 @@ def test_run_writes_bop_results_scores_and_resumes(tiny_data, tmp_path):
     full = bench.run_benchmark(["ppf"], tiny_data, tmp_path, resume=True)
     progress = (tmp_path / "ppf.progress.jsonl").read_text().splitlines()
     assert len(progress) == 3  # scenes 0 and 1 were not estimated again
+    # A resume with nothing left re-scores and keeps what the sidecars recorded (no fit happens).
+    sidecar = json.loads((tmp_path / "ppf_conrod-test.json").read_text())
+    assert sidecar["fit_time"]["conrod"] > 0
+    bench.run_benchmark(["ppf"], tiny_data, tmp_path, resume=True)
+    assert json.loads((tmp_path / "ppf_conrod-test.json").read_text())["fit_time"] == sidecar["fit_time"]
     for variant in ("ppf", "ppf+icp"):
         r = full["variants"][variant]
         assert r["scenes"] == {"ok": 3, "no pose": 0, "error": 0, "timeout": 0}
