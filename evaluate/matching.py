@@ -4,12 +4,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from evaluate import _checks
-from evaluate.metrics import _transform
 from evaluate.nearest import mean_nearest
-
-
-# Hypotheses posed at once by cost_matrix: about 50 MB of points at 1000 model points.
-_BLOCK = 2048
 
 
 def _cap(cap):
@@ -54,19 +49,14 @@ def cost_matrix(R_est, t_est, R_gt, t_gt, pts, cap=np.inf):
     cost = np.full((len(R_est), len(R_gt)), cap)
     if cost.size == 0:
         return cost
-    # The GT points lie in a ball around their centroid: pairs whose centroids are farther
+    # The GT points lie in a ball around their centroid: pairs whose posed centroids are farther
     # apart than the cap plus its radius cost at least the cap. sv bounds how much a
     # (nearly orthonormal) R_gt can stretch distances.
     centre = pts.mean(axis=0)
     radius = np.linalg.norm(pts - centre, axis=1).max() * np.linalg.svd(R_gt, compute_uv=False)[:, 0]
-    gt = _transform(pts, R_gt, t_gt)
-    # Hypotheses in blocks: the posed points of 100k hypotheses would take gigabytes.
-    for block in np.array_split(np.arange(len(R_est)), -(-len(R_est) // _BLOCK)):
-        est = _transform(pts, R_est[block], t_est[block])  # (b, m, 3)
-        gap = np.linalg.norm(est.mean(axis=1)[:, None] - (R_gt @ centre + t_gt), axis=2) - radius  # (b, k)
-        rows, cols = np.nonzero(gap < cap)
-        cost[block[rows], cols] = mean_nearest(est, rows, cols, gt, R_gt, t_gt, pts, cap,
-                                               margin=np.ptp(pts, axis=0).max())
+    gap = np.linalg.norm((R_est @ centre + t_est)[:, None] - (R_gt @ centre + t_gt), axis=2) - radius  # (h, k)
+    rows, cols = np.nonzero(gap < cap)
+    cost[rows, cols] = mean_nearest(pts, R_est, t_est, rows, cols, R_gt, t_gt, cap, margin=np.ptp(pts, axis=0).max())
     return cost
 
 

@@ -169,20 +169,43 @@ def _cached_octree(pts_bytes, margin):
 
 
 @njit(cache=True)
-def _mean_nearest(est, rows, cols, gt, inv_R, t_gt, sig_min, cap, box_lo, box_hi, lo, size, top, child, start, cand):
-    m, d = est.shape[1], top.shape[0]
+def _pose(pts, R, t, out):
+    """``out[j] = R @ pts[j] + t``: one rounding order for hypotheses and ground truths alike."""
+    for j in range(len(pts)):
+        for a in range(3):
+            out[j, a] = R[a, 0] * pts[j, 0] + R[a, 1] * pts[j, 1] + R[a, 2] * pts[j, 2] + t[a]
+
+
+@njit(cache=True)
+def _posed(pts, R, t):
+    """(k, m, 3) ``pts`` posed by each of the k poses."""
+    out = np.empty((len(R), len(pts), 3))
+    for k in range(len(R)):
+        _pose(pts, R[k], t[k], out[k])
+    return out
+
+
+@njit(cache=True)
+def _mean_nearest(pts, R_est, t_est, rows, cols, gt, inv_R, t_gt, sig_min, cap, box_lo, box_hi,
+                  lo, size, top, child, start, cand):
+    m, d = len(pts), top.shape[0]
     cell = size / d
     out = np.empty(len(rows))
     limit = m * cap
+    est = np.empty((m, 3))
     local = np.empty((m, 3))
     bound = np.empty(m)
+    posed = -1
     for q in range(len(rows)):
         i, k = rows[q], cols[q]
+        if i != posed:  # pairs come hypothesis by hypothesis
+            _pose(pts, R_est[i], t_est[i], est)
+            posed = i
         A, t, G = inv_R[k], t_gt[k], gt[k]
         # Lower bounds first (the distance to the model's bounding box): a far pair stops here.
         remaining = 0.0
         for j in range(m):
-            y0, y1, y2 = est[i, j, 0] - t[0], est[i, j, 1] - t[1], est[i, j, 2] - t[2]
+            y0, y1, y2 = est[j, 0] - t[0], est[j, 1] - t[1], est[j, 2] - t[2]
             for a in range(3):
                 local[j, a] = A[a, 0] * y0 + A[a, 1] * y1 + A[a, 2] * y2
             e = 0.0
@@ -202,7 +225,7 @@ def _mean_nearest(est, rows, cols, gt, inv_R, t_gt, sig_min, cap, box_lo, box_hi
                 inside = 0.0 <= c0 < d and 0.0 <= c1 < d and 0.0 <= c2 < d
                 if inside == outside:
                     continue
-                x0, x1, x2 = est[i, j, 0], est[i, j, 1], est[i, j, 2]
+                x0, x1, x2 = est[j, 0], est[j, 1], est[j, 2]
                 best = np.inf
                 if inside:
                     i0, i1, i2 = int(c0), int(c1), int(c2)
@@ -230,23 +253,21 @@ def _mean_nearest(est, rows, cols, gt, inv_R, t_gt, sig_min, cap, box_lo, box_hi
     return out
 
 
-def mean_nearest(est, rows, cols, gt, R_gt, t_gt, pts, cap, margin):
-    """Mean distance from each hypothesis-posed point set to the nearest ground-truth-posed point, capped.
+def mean_nearest(pts, R_est, t_est, rows, cols, R_gt, t_gt, cap, margin):
+    """Mean distance from hypothesis-posed model points to the nearest ground-truth-posed one, capped.
 
     Parameters
     ----------
-    est : (h, m, 3) float
-        The model points posed by each hypothesis.
-    rows, cols : (p,) int
-        The pairs (hypothesis, instance) asked for.
-    gt : (k, m, 3) float
-        The model points posed by each ground truth.
-    R_gt : (k, 3, 3) float
-    t_gt : (k, 3) float
-        The ground-truth poses (``gt = R_gt @ pts + t_gt``); rotations within :data:`RHO`
-        of distorting distances.
     pts : (m, 3) float
         The model points.
+    R_est : (h, 3, 3) float
+    t_est : (h, 3) float
+        The hypotheses' poses.
+    rows, cols : (p,) int
+        The pairs (hypothesis, instance) asked for, fastest with the pairs of a hypothesis together.
+    R_gt : (k, 3, 3) float
+    t_gt : (k, 3) float
+        The ground-truth poses; rotations within :data:`RHO` of distorting distances.
     cap : float
         Means are reported up to this (inf: no cap); a pair stops once its sum reaches it.
     margin : float
@@ -255,15 +276,17 @@ def mean_nearest(est, rows, cols, gt, R_gt, t_gt, pts, cap, margin):
     Returns
     -------
     (p,) float
-        ``min(mean distance, cap)`` per pair, in the unit of the points.
+        ``min(mean_j min_i |(R_est p_j + t_est) - (R_gt p_i + t_gt)|, cap)`` per pair, in the
+        unit of the points.
     """
     sv = np.linalg.svd(R_gt, compute_uv=False)
     if len(sv) and (sv[:, 0] / sv[:, 2]).max() > RHO:
         raise ValueError(f"R_gt must be rotations (distance distortion <= {RHO}); got {(sv[:, 0] / sv[:, 2]).max()}")
     if len(rows) == 0:
         return np.zeros(0)
-    tree = _cached_octree(np.ascontiguousarray(pts, dtype=np.float64).tobytes(), float(margin))
-    return _mean_nearest(np.ascontiguousarray(est), np.asarray(rows, np.int64), np.asarray(cols, np.int64),
-                         np.ascontiguousarray(gt), np.ascontiguousarray(np.linalg.inv(R_gt)),
-                         np.ascontiguousarray(t_gt, dtype=np.float64), np.ascontiguousarray(sv[:, 2]), float(cap),
+    f64 = functools.partial(np.ascontiguousarray, dtype=np.float64)
+    pts, R_gt, t_gt = f64(pts), f64(R_gt), f64(t_gt)
+    tree = _cached_octree(pts.tobytes(), float(margin))
+    return _mean_nearest(pts, f64(R_est), f64(t_est), np.asarray(rows, np.int64), np.asarray(cols, np.int64),
+                         _posed(pts, R_gt, t_gt), f64(np.linalg.inv(R_gt)), t_gt, f64(sv[:, 2]), float(cap),
                          pts.min(axis=0), pts.max(axis=0), *tree)

@@ -5,7 +5,6 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import bop_reference as bop
-from evaluate import matching
 from evaluate.matching import cost_matrix, match_greedy, match_hungarian
 
 
@@ -17,10 +16,8 @@ def scene(rng, h, k, spread=150.0):
     return R_est, t_est, R_gt, t_gt
 
 
-@pytest.mark.parametrize("block", [2048, 5])
 @pytest.mark.parametrize("cap", [np.inf, 60.0, 25.0])
-def test_cost_matrix_matches_point_by_point_definition(cap, block, monkeypatch):
-    monkeypatch.setattr(matching, "_BLOCK", block)  # hypotheses posed in blocks of 5: the same matrix
+def test_cost_matrix_matches_point_by_point_definition(cap):
     rng = np.random.default_rng(3)
     pts = rng.normal(0, 15, (120, 3)) * [2.0, 1.0, 0.7]
     R_est, t_est, R_gt, t_gt = scene(rng, 12, 9)

@@ -41,25 +41,32 @@ def nearly_rotation(rng, k, defect):
     return R + rng.uniform(-defect, defect, R.shape) / 3
 
 
+def posed(pts, R, t):
+    return np.einsum("kij,mj->kmi", R, pts) + t[:, None]
+
+
 @pytest.mark.parametrize("name", POINT_SETS)
 @pytest.mark.parametrize("defect", [0.0, 1e-4])
 def test_means_equal_brute_force_near_and_far(name, defect):
     rng = np.random.default_rng(len(name))
     pts = POINT_SETS[name](rng)
     R_gt, t_gt = nearly_rotation(rng, 3, defect), rng.normal(0, 40, (3, 3))
-    gt = np.einsum("kij,mj->kmi", R_gt, pts) + t_gt[:, None]
-    # Hypotheses: arbitrary point sets from on the instances' surfaces to far outside the octree's cube.
+    # Hypotheses from on the instances to far outside the octree's cube: turned by up to ~1 rad and
+    # moved by up to three model sizes from a random instance.
     scale = max(np.ptp(pts, axis=0).max(), 1.0)
-    est = np.concatenate([gt[rng.integers(3, size=6)] + rng.normal(0, s, (6, len(pts), 3))
-                          for s in (0.0, 0.5, 0.05 * scale, 0.5 * scale, 3 * scale)])
-    rows, cols = (a.ravel() for a in np.indices((len(est), 3)))
-    got = nearest.mean_nearest(est, rows, cols, gt, R_gt, t_gt, pts, np.inf, margin=0.5 * scale)
-    np.testing.assert_allclose(got, brute_mean(est, gt).ravel(), rtol=1e-12, atol=1e-12)
+    near = rng.integers(3, size=30)
+    turn = Rotation.from_rotvec(rng.normal(0, 1, (30, 3)) * np.repeat([0.0, 0.01, 0.1, 0.5, 1.0], 6)[:, None])
+    R_est = R_gt[near] @ turn.as_matrix()
+    t_est = t_gt[near] + rng.normal(0, 1, (30, 3)) * np.repeat([0.0, 0.5, 0.05, 0.5, 3.0], 6)[:, None] * scale
+    rows, cols = (a.ravel() for a in np.indices((30, 3)))
+    ref = brute_mean(posed(pts, R_est, t_est), posed(pts, R_gt, t_gt)).ravel()
+    got = nearest.mean_nearest(pts, R_est, t_est, rows, cols, R_gt, t_gt, np.inf, margin=0.5 * scale)
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12)
     # With a cap, a pair stops once it provably reaches it: the capped means are the same.
-    ref = np.minimum(brute_mean(est, gt).ravel(), 0.2 * scale)
-    capped = nearest.mean_nearest(est, rows, cols, gt, R_gt, t_gt, pts, 0.2 * scale, margin=0.5 * scale)
-    np.testing.assert_allclose(capped, ref, rtol=1e-12, atol=1e-12)
-    assert 0 < np.count_nonzero(ref < 0.2 * scale) < len(ref) or len(pts) < 3
+    cap = 0.2 * scale
+    capped = nearest.mean_nearest(pts, R_est, t_est, rows, cols, R_gt, t_gt, cap, margin=0.5 * scale)
+    np.testing.assert_allclose(capped, np.minimum(ref, cap), rtol=1e-12, atol=1e-12)
+    assert 0 < np.count_nonzero(ref < cap) < len(ref)
 
 
 @pytest.mark.parametrize("name", POINT_SETS)
@@ -77,13 +84,12 @@ def test_the_true_pose_costs_exactly_zero_and_no_pairs_cost_nothing():
     rng = np.random.default_rng(1)
     pts = rng.normal(0, 10, (200, 3))
     R, t = Rotation.random(2, random_state=2).as_matrix(), rng.normal(0, 50, (2, 3))
-    gt = np.einsum("kij,mj->kmi", R, pts) + t[:, None]
-    assert nearest.mean_nearest(gt, [0, 1], [0, 1], gt, R, t, pts, 5.0, margin=10.0).tolist() == [0.0, 0.0]
-    assert nearest.mean_nearest(gt, [], [], gt, R, t, pts, 5.0, margin=10.0).shape == (0,)
+    assert nearest.mean_nearest(pts, R, t, [0, 1], [0, 1], R, t, 5.0, margin=10.0).tolist() == [0.0, 0.0]
+    assert nearest.mean_nearest(pts, R, t, [], [], R, t, 5.0, margin=10.0).shape == (0,)
 
 
 def test_a_scaled_ground_truth_is_refused():
     pts = np.random.default_rng(2).normal(0, 10, (20, 3))
     R = np.diag([1.0, 1.0, 1.01])[None]
     with pytest.raises(ValueError, match="R_gt must be rotations"):
-        nearest.mean_nearest(pts[None], [0], [0], pts[None], R, np.zeros((1, 3)), pts, 5.0, margin=10.0)
+        nearest.mean_nearest(pts, np.eye(3)[None], np.zeros((1, 3)), [0], [0], R, np.zeros((1, 3)), 5.0, margin=10.0)
