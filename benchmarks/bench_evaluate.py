@@ -5,7 +5,7 @@ Each scene has 30 instances of a pipe (continuous rotational symmetry plus a fli
 instances, 15 false positives). The baseline computes the symmetry-aware errors the
 straightforward way, one pair and one symmetry at a time (the loops of
 tests/bop_reference.py, which follow bop_toolkit), with the same pair pruning for
-MSSD; the thesis cost matrix (KD-tree) is the same code in both. Run from the
+MSSD; the thesis cost matrix is the same code in both. Run from the
 repository root:
 
     python benchmarks/bench_evaluate.py [--scenes 50] [--points 1000] [--baseline-scenes 5]
@@ -237,7 +237,7 @@ def main(argv=None):
           f"numpy {np.__version__}; best of {args.repeat}{scaled}")
     print(f"{'':30s}{'vectorised':>11s}{'loop':>11s}{'ratio':>9s}")
     for label, a, b in [("symmetry-aware errors [s]", t_sym, loop_sym),
-                        ("cost matrix, KD-tree [s]", t_cost, loop_cost),
+                        ("cost matrix [s]", t_cost, loop_cost),
                         ("whole evaluation [s]", t_vec, loop_total)]:
         print(f"{label:30s}{a:11.2f}{b:11.2f}{b / a:8.1f}x")
     print(f"{'per scene [ms]':30s}{1e3 * t_vec / args.scenes:11.0f}{1e3 * loop_total / args.scenes:11.0f}")

@@ -71,8 +71,8 @@ def evaluate_scene(R_est, t_est, scores, R_gt, t_gt, visib_fract, pts, syms, dia
         pose whose points are on average half a diameter from the instance's
         surface is no estimate of it. Poses within the default thresholds cost
         far less (at most about 0.2 diameters for a 90 mm part); raise the cap for small
-        parts scored at loose thresholds, at a cost in time (the cost matrix,
-        KD-tree queries, dominates the run time and grows with the cap).
+        parts scored at loose thresholds, at a cost in time (the cost matrix's
+        nearest-point queries dominate the run time and grow with the cap).
     mssd_max : float, optional
         MSSD values at or above this are stored as inf; default 0.5 * ``diameter``,
         the largest BOP threshold.
