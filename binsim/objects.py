@@ -484,6 +484,9 @@ def simplify(mesh, n_triangles):
     """
     import open3d as o3d
 
+    # Decimation collapses shared edges: a triangle soup (an STL as read) has none and came out torn.
+    mesh = mesh.copy()
+    mesh.merge_vertices()
     o3d_mesh = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(mesh.vertices),
                                          o3d.utility.Vector3iVector(mesh.faces))
     out = o3d_mesh.simplify_quadric_decimation(int(n_triangles))

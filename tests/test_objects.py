@@ -160,3 +160,38 @@ def test_a_mesh_without_volume_or_with_nan_vertices_is_refused(tmp_path, vertice
     trimesh.Trimesh(vertices, [[0, 1, 2]], process=False).export(path)
     with pytest.raises(UsageError, match=re.escape(words)):
         load_object(path, units="mm")
+
+
+def test_a_fine_sphere_gets_its_diameter_through_directions_within_the_stated_bound(caplog):
+    from binsim.objects import _EXACT_HULL_VERTICES, _diameter, _diameter_by_directions
+
+    # Every point is a hull vertex (all-pairs on the hull: minutes); two poles fix the diameter at 2.
+    n = _EXACT_HULL_VERTICES + 10_000
+    i = np.arange(n) + 0.5
+    z = 1 - 2 * i / n
+    phi = i * np.pi * (3 - np.sqrt(5))
+    sphere = 0.999 * np.column_stack([np.sqrt(1 - z ** 2) * np.cos(phi), np.sqrt(1 - z ** 2) * np.sin(phi), z])
+    pts = np.r_[sphere, [[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]]]
+    d, rel = _diameter_by_directions(pts)
+    assert d <= 2.0 <= d * (1 + rel) and rel < 0.002
+    caplog.set_level("INFO", logger="binsim")
+    assert _diameter(pts, "ball.stl") == d
+    assert "found through" in caplog.text
+
+
+def test_a_mesh_with_more_triangles_than_binsim_needs_is_noted_and_simplify_writes_a_lighter_copy(
+        tmp_path, monkeypatch, capsys):
+    from binsim import objects
+    from binsim.cli import main
+
+    path = tmp_path / "ball.stl"
+    trimesh.creation.icosphere(subdivisions=3, radius=30.0).export(path)  # 1280 triangles
+    monkeypatch.setattr(objects, "HUGE_TRIANGLES", 1000)
+    monkeypatch.setattr(objects, "DECOMPOSE_TRIANGLES", 300)  # the convex decomposition gets a lighter copy
+    m = load_object(path, units="mm", n_points=16)
+    assert any("1,280 triangles" in n and "--simplify 100000" in n for n in m.notes)
+    assert m.collision_file.exists()
+    assert main(["objects", "--object", str(path), "--units", "mm", "--simplify", "200"]) == 0
+    small = trimesh.load(tmp_path / "ball-200.stl")
+    assert 150 <= len(small.faces) <= 200 and small.is_watertight
+    assert "wrote" in capsys.readouterr().out
