@@ -82,6 +82,10 @@ def test_score_cli_matches_run(tiny_data, tmp_path, capsys):
     scored = capsys.readouterr().out.splitlines()[2]
     # Same estimator, part and recall columns (timing columns are not in the CSV-only score).
     assert scored.split("|")[1:6] == table.split("|")[1:6]
+    # The progress callback (the bar of bench score) hears of every scene, chunk by chunk, in order of ending.
+    heard = []
+    bench.score_results(tiny_data, {"ppf": tmp_path / "ppf_conrod-test.csv"}, progress=lambda n, t: heard.append((n, t)))
+    assert sum(n for n, _ in heard) == 3 and {t for _, t in heard} == {3} and len(heard) == 3
 
 
 @pytest.mark.parametrize("argv, words", [
