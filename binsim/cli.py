@@ -116,12 +116,11 @@ def cmd_objects(args):
             return
         if not args.object:
             print(f"{_GROUP_TITLES.get(title, title)} (--object {'NAME' if title == 'thesis' else title + ' or NAME'}):")
-        print(f"  {'part':<14} {'size m (x y z)':>20} {'diameter mm':>11} {'triangles':>9} {'max/scene':>9}  "
+        print(f"  {'part':<14} {'size m (x y z)':>21} {'diameter mm':>11} {'triangles':>9} {'max/scene':>9}  "
               "symmetries")
         for m in models:
             mounts = f"; mounts onto {', '.join(a['onto'] for a in m.assemblies)}" if m.assemblies else ""
-            size = " ".join(f"{v:.3f}" for v in m.mesh.extents)
-            print(f"  {m.name:<14} {size:>20} {m.diameter * 1000:>11.1f} {len(m.mesh.faces):>9} {m.max_count:>9}  "
+            print(f"  {m.name:<14} {_size(m):>21} {m.diameter * 1000:>11.1f} {len(m.mesh.faces):>9} {m.max_count:>9}  "
                   f"{_describe_symmetries(m.symmetries)}{mounts}")
             for note in m.notes:
                 print(f"  {'':<14} note: {note}")
@@ -147,6 +146,11 @@ def _detect_symmetries(models, args):
                                                 sort_keys=False)
                                + to_yaml(found))
             print(f"wrote {sidecar}")
+
+
+def _size(model):
+    """A part's bounding-box extents in metres, as both the objects table and generate's summary print them."""
+    return " x ".join(f"{v:.3f}" for v in model.mesh.extents)
 
 
 def _simplify(models, n):
@@ -215,7 +219,7 @@ def cmd_generate(args):
     print(f"wrote {out} ({stats['size_bytes'] / 1e6:.1f} MB): {args.scenes} scene{'s' * (args.scenes != 1)}"
           + (f" ({stats['resumed']} from the interrupted run)" if stats["resumed"] else ""))
     if stats["scenes"]:
-        sizes = ", ".join(f"{m.name} {' x '.join(f'{v:.3f}' for v in m.mesh.extents)} m" for m in setup.models)
+        sizes = ", ".join(f"{m.name} {_size(m)} m" for m in setup.models)
         print(f"  part size        {sizes}")
         print(f"  parts per scene  {parts.mean():.1f} (min {parts.min()}, max {parts.max()}); "
               f"{stats['dropped']} dropped outside the {'table' if setup.config['layout']['type'] == 'table' else 'bin'}"
