@@ -121,7 +121,17 @@ def test_the_lock_is_released_on_error(tmp_path, capsys):
     assert out.read_bytes() == b"precious" and _leftovers(out) == []
 
 
-def test_ctrl_c_releases_the_lock_and_keeps_the_finished_scenes(tmp_path):
+@pytest.fixture
+def heard_ctrl_c():
+    """Children that hear Ctrl-C: a test run started in the background of a non-interactive shell
+    inherits SIGINT ignored, which its children inherit in turn (exec keeps it), and Python then
+    never installs its handler. A handler here is reset to the default in each child."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
+def test_ctrl_c_releases_the_lock_and_keeps_the_finished_scenes(tmp_path, heard_ctrl_c):
     out = tmp_path / "d.h5"
     proc = subprocess.Popen([sys.executable, "-m", "binsim.cli", *_argv(out, scenes=200)], stderr=subprocess.PIPE,
                             text=True)
@@ -153,7 +163,7 @@ def _group_ctrl_c(argv, started, cwd):
     return proc.returncode, err, left.strip()
 
 
-def test_ctrl_c_to_the_process_group_stops_the_workers_with_one_line(tmp_path, tiny_data):
+def test_ctrl_c_to_the_process_group_stops_the_workers_with_one_line(tmp_path, tiny_data, heard_ctrl_c):
     # Workers ignore Ctrl-C and their parent kills them: a worker interrupted mid-task printed
     # "Process SpawnProcess-N:" and a traceback after the parent's line.
     out = tmp_path / "d.h5"
