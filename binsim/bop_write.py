@@ -29,6 +29,8 @@ TARGET_MIN_VISIB = 0.1
 # published dataset but ITODD (5 mm). binsim's sensors are noisier than ITODD's, and 15 mm
 # is what BOP results on other bin-picking data (IC-BIN, T-LESS) were scored with.
 VSD_DELTA = 15.0
+# The published datasets bop_toolkit scores with another delta (eval_bop19_pose.py's vsd_deltas).
+BOP_VSD_DELTAS = {"itodd": 5.0}
 # The file beside the BOP files with what bop_toolkit needs to know of the dataset.
 ENTRY = "bop_toolkit_dataset_params.txt"
 
@@ -39,6 +41,11 @@ def bop_name(name):
     bop_toolkit splits the name at ``_`` and ``-``, so those are dropped: ``my_bin-2`` -> ``mybin2``.
     """
     return re.sub(r"[-_]", "", name)
+
+
+def vsd_delta(name):
+    """VSD's visibility tolerance [mm] bop_toolkit scores a dataset of this name with: 5 for ITODD, else VSD_DELTA."""
+    return BOP_VSD_DELTAS.get(bop_name(name).lower(), VSD_DELTA)
 
 
 def dataset_params_entry(name, obj_ids, symmetric_ids, scene_ids, im_size, depth_range, split="test",

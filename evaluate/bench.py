@@ -7,7 +7,7 @@ import numpy as np
 
 from binsim import dataset as ds_mod
 from binsim.bop_read import locate
-from binsim.bop_write import bop_name
+from binsim.bop_write import bop_name, vsd_delta
 from binsim.schema import Number, check_keys, invalid, load_yaml
 from binsim.errors import UsageError
 from binsim import parallel
@@ -295,10 +295,10 @@ def score_results(data_path, csvs, op=OperatingPoint(), scenes=None, workers=1, 
 
 def _score_chunk(job, chunk):
     """Records of the scenes in ``chunk`` for every variant: ``{index: {variant: records}}`` (a worker task)."""
-    data_path, per_variant, op = job
+    data_path, per_variant, op, delta = job
     with ds_mod.open(data_path) as data:
         tables = object_tables(data.objects, op)
-        return {i: {v: scene_records(data[i], hyps.get(i, []), tables, op) for v, hyps in per_variant.items()}
+        return {i: {v: scene_records(data[i], hyps.get(i, []), tables, op, delta) for v, hyps in per_variant.items()}
                 for i in chunk}
 
 
@@ -328,9 +328,10 @@ def score_variants(data_path, per_variant, op=OperatingPoint(), workers=1, execu
     Returns
     -------
     dict
-        ``{"operating_point": ..., "variants": {variant: {"objects": summarize(...), "bop19": ...}}}``,
-        ``bop19`` the BOP 2019 scores over all objects (:func:`evaluate.recall.bop19_scores`), as
-        bop_toolkit pools them.
+        ``{"operating_point": ..., "vsd_delta_mm": ..., "variants": {variant: {"objects": summarize(...),
+        "bop19": ...}}}``, ``bop19`` the BOP 2019 scores over all objects
+        (:func:`evaluate.recall.bop19_scores`), as bop_toolkit pools them; ``vsd_delta_mm`` VSD's
+        tolerance, bop_toolkit's for the dataset's name (:func:`binsim.bop_write.vsd_delta`).
     """
     indices = sorted(set().union(*[set(h) for h in per_variant.values()])) if per_variant else []
     if executor == "local" and sum(len(h) for hyps in per_variant.values() for h in hyps.values()) < \
@@ -340,13 +341,14 @@ def score_variants(data_path, per_variant, op=OperatingPoint(), workers=1, execu
     n_chunks = max(4 * workers, _SCORE_TASKS)
     chunks = [list(c) for c in np.array_split(indices, max(1, min(len(indices), n_chunks))) if len(c)]
     by_scene = {}
-    for chunk, part in parallel.imap_unordered(_score_chunk, (data_path, per_variant, op), chunks, workers,
+    delta = vsd_delta(dataset_name(data_path))  # bop_toolkit's for the dataset's name: 5 mm for ITODD
+    for chunk, part in parallel.imap_unordered(_score_chunk, (data_path, per_variant, op, delta), chunks, workers,
                                                executor):
         by_scene.update(part)
         if progress:
             progress(len(chunk), len(indices))
     records = {v: [r for i in indices for r in by_scene[i][v]] for v in per_variant}
-    return {"operating_point": op.as_dict(),
+    return {"operating_point": op.as_dict(), "vsd_delta_mm": delta,
             "variants": {v: {"objects": summarize(recs, op), "bop19": bop19_scores(recs, op)}
                          for v, recs in records.items()}}
 
@@ -380,7 +382,8 @@ def summary_table(summary):
             "calls that returned no pose (single-pose estimators); picks correct: the share of their poses "
             "that are correct for the instance assigned. Invalid: hypotheses set aside, not scored "
             "(NaN, not a rotation, or an unreadable results row). AR_*: BOP 2019's average recalls "
-            f"(bop_toolkit's eval_bop19_pose: MSSD and MSPD on the mesh vertices, VSD with delta {VSD_DELTA:g} mm), "
+            "(bop_toolkit's eval_bop19_pose: MSSD and MSPD on the mesh vertices, VSD with delta "
+            f"{summary.get('vsd_delta_mm', VSD_DELTA):g} mm), "
             "AR their mean.\n")
     pooled = [f"{v} AR {s['bop19']['ar']:.3f} (VSD {s['bop19']['ar_vsd']:.3f}, MSSD {s['bop19']['ar_mssd']:.3f}, "
               f"MSPD {s['bop19']['ar_mspd']:.3f})" for v, s in summary["variants"].items() if "bop19" in s]

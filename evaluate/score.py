@@ -58,7 +58,7 @@ def valid_hypotheses(hypotheses):
     return rigid_ok(T) & np.isfinite(np.array([h[2] for h in hypotheses], dtype=np.float64))
 
 
-def bop_errors(R_est, t_est, scores, R_gt, t_gt, visib_fract, tab, K, dist_test, min_visib):
+def bop_errors(R_est, t_est, scores, R_gt, t_gt, visib_fract, tab, K, dist_test, min_visib, vsd_delta=VSD_DELTA):
     """The BOP 2019 errors MSPD and VSD of one object in one image, for the hypotheses BOP scores.
 
     Parameters
@@ -79,6 +79,8 @@ def bop_errors(R_est, t_est, scores, R_gt, t_gt, visib_fract, tab, K, dist_test,
         Distance image of the test depth [mm] (:func:`evaluate.vsd.distance_image`).
     min_visib : float
         Instances at least this visible are BOP targets.
+    vsd_delta : float
+        VSD's visibility tolerance [mm] (:func:`binsim.bop_write.vsd_delta` of the dataset's name).
 
     Returns
     -------
@@ -86,7 +88,7 @@ def bop_errors(R_est, t_est, scores, R_gt, t_gt, visib_fract, tab, K, dist_test,
         ``bop_top`` (n,): the hypotheses scored (:func:`evaluate.recall.bop_top`); ``mspd``
         (n, k) px, inf at or above ``mspd_max`` (BOP's largest threshold at this image
         width); ``im_width``; ``vsd`` (n, k, T) for the taus of :data:`evaluate.vsd.VSD_TAUS`,
-        with delta ``binsim.bop_write.VSD_DELTA``.
+        with delta ``vsd_delta``.
     """
     top = bop_top(scores, visib_fract, min_visib)
     n, k = len(top), len(R_gt)
@@ -97,10 +99,10 @@ def bop_errors(R_est, t_est, scores, R_gt, t_gt, visib_fract, tab, K, dist_test,
     return {"bop_top": top, "im_width": width, "mspd_max": mspd_max,
             "mspd": mspd_batch(*pair, K, tab["vertices"], tab["syms"], max_error=mspd_max).reshape(n, k),
             "vsd": vsd_errors(dist_test, K, tab["renderer"], R_est[top], t_est[top], R_gt, t_gt,
-                              tab["diameter"], VSD_DELTA)}
+                              tab["diameter"], vsd_delta)}
 
 
-def scene_records(scene, hypotheses, tables, op=OperatingPoint()):
+def scene_records(scene, hypotheses, tables, op=OperatingPoint(), vsd_delta=VSD_DELTA):
     """Records of one scene, one per object present in it or estimated.
 
     Parameters
@@ -112,6 +114,8 @@ def scene_records(scene, hypotheses, tables, op=OperatingPoint()):
         :func:`object_tables` of the dataset.
     op : OperatingPoint
         Its ``min_visib`` picks the hypotheses BOP's errors are computed for (:func:`bop_errors`).
+    vsd_delta : float
+        VSD's visibility tolerance [mm], as :func:`bop_errors`.
 
     Returns
     -------
@@ -134,7 +138,7 @@ def scene_records(scene, hypotheses, tables, op=OperatingPoint()):
         pose = (T_est[:, :3, :3], T_est[:, :3, 3] * MM, scores, T_gt[:, :3, :3], T_gt[:, :3, 3] * MM,
                 scene.visib_fract[gt])
         rec = evaluate_scene(*pose, tab["pts"], tab["syms"], tab["diameter"], object_name=name, vertices=tab["hull"])
-        rec.update(bop_errors(*pose, tab, scene.K, dist_test, op.min_visib))
+        rec.update(bop_errors(*pose, tab, scene.K, dist_test, op.min_visib, vsd_delta))
         rec["scene"] = scene.index
         rec["invalid"] = sum(1 for h, ok in zip(hypotheses, valid) if h[0] == name and not ok)
         out.append(rec)

@@ -72,6 +72,31 @@ def test_run_writes_bop_results_scores_and_resumes(tiny_data, tmp_path):
     # Scenes without estimates score zero.
     empty = bench.score_variants(tiny_data, {"none": {i: [] for i in range(3)}})
     assert empty["variants"]["none"]["objects"]["conrod"]["total"] == 0.0
+    assert full["vsd_delta_mm"] == 15.0 and "VSD with delta 15 mm" in (tmp_path / "summary.md").read_text()
+
+
+def test_a_dataset_named_itodd_is_scored_with_bop_toolkits_vsd_delta_of_5_mm(tiny_data, tmp_path):
+    import shutil
+
+    from evaluate.score import object_tables, scene_records
+
+    itodd = tmp_path / "itodd.h5"
+    shutil.copy(tiny_data, itodd)
+    with dataset.open(itodd) as data:
+        scene = data[0]
+        # Every instance's pose pushed 10 mm away from the camera: its surface is 10 mm behind the
+        # test depth, within a 15 mm tolerance but not within 5 mm, so VSD differs.
+        T = scene.gt_T_camera_object.copy()
+        T[:, 2, 3] += 0.010
+        hyps = [("conrod", t, 1.0) for t in T]
+        tables = object_tables(data.objects)
+        vsd = {delta: np.concatenate([r["vsd"].ravel() for r in scene_records(scene, hyps, tables, vsd_delta=delta)])
+               for delta in (5.0, 15.0)}
+    assert np.abs(vsd[5.0] - vsd[15.0]).max() > 0.01  # the visibility masks, and so the errors, differ
+    rows = [{"scene_id": 0, "im_id": 0, "obj_id": 1, "score": 1.0, "T": t, "time": 1.0} for t in T]
+    results.write_bop_csv(tmp_path / "pushed_itodd-test.csv", rows)
+    scored = bench.score_results(itodd, {"pushed": tmp_path / "pushed_itodd-test.csv"}, scenes=[0])
+    assert scored["vsd_delta_mm"] == 5.0 and "VSD with delta 5 mm" in bench.summary_table(scored)
 
 
 def test_score_cli_matches_run(tiny_data, tmp_path, capsys):
