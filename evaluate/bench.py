@@ -293,9 +293,14 @@ def score_results(data_path, csvs, op=OperatingPoint(), scenes=None, workers=1, 
     return score_variants(data_path, per_variant, op, workers, executor, progress)
 
 
-def _score_chunk(job, chunk):
-    """Records of the scenes in ``chunk`` for every variant: ``{index: {variant: records}}`` (a worker task)."""
-    data_path, per_variant, op, delta = job
+def _score_chunk(job, task):
+    """Records of the scenes of a task for every variant: ``{index: {variant: records}}`` (a worker task).
+
+    ``task`` is ``(scene indices, {variant: {index: hypotheses}})``: a task carries its own scenes'
+    hypotheses, so no worker holds a whole large results file.
+    """
+    data_path, op, delta = job
+    chunk, per_variant = task
     with ds_mod.open(data_path) as data:
         tables = object_tables(data.objects, op)
         return {i: {v: scene_records(data[i], hyps.get(i, []), tables, op, delta) for v, hyps in per_variant.items()}
@@ -340,10 +345,10 @@ def score_variants(data_path, per_variant, op=OperatingPoint(), workers=1, execu
     # At least a few chunks per worker balance uneven scenes.
     n_chunks = max(4 * workers, _SCORE_TASKS)
     chunks = [list(c) for c in np.array_split(indices, max(1, min(len(indices), n_chunks))) if len(c)]
+    tasks = [(c, {v: {i: hyps.get(i, []) for i in c} for v, hyps in per_variant.items()}) for c in chunks]
     by_scene = {}
     delta = vsd_delta(dataset_name(data_path))  # bop_toolkit's for the dataset's name: 5 mm for ITODD
-    for chunk, part in parallel.imap_unordered(_score_chunk, (data_path, per_variant, op, delta), chunks, workers,
-                                               executor):
+    for (chunk, _), part in parallel.imap_unordered(_score_chunk, (data_path, op, delta), tasks, workers, executor):
         by_scene.update(part)
         if progress:
             progress(len(chunk), len(indices))
