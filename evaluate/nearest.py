@@ -8,9 +8,10 @@ costs about 1 us per query, most of it for queries far from the surface, where t
 search visits many nodes. Here the queries go into the model's frame and descend an
 octree built once per object (tens of milliseconds, then kept), whose leaves list
 the only model points whose Voronoi cells can meet the leaf (a few, near or far);
-the distance itself is taken in the world frame, to the ground-truth-posed points. The loops are data-dependent
-(a descent, a short scan, an early exit once the mean provably reaches the cap),
-which numpy cannot vectorise; numba compiles them once (cached on disk).
+the distance itself is taken in the world frame, to the ground-truth-posed points.
+The loops are data-dependent (a descent, a short scan, an early exit once the mean
+provably reaches the cap), which numpy cannot vectorise; numba compiles them once
+(cached on disk).
 
 Exactness. A point ``p`` is dropped from a cell only if a reference point ``q``
 is provably nearer to every location of the cell. Ground-truth rotations may be
