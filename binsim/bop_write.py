@@ -220,7 +220,7 @@ def _write_dataset(data, root, split, progress, bop_id):
         bop_id, sorted(ids.values()), sorted(ids[n] for n, o in data.objects.items()
                                            if o.symmetries.get("discrete") or o.symmetries.get("continuous")),
         list(range(len(sequences))), (cam["width"], cam["height"]),
-        (min(distances, default=0.0) * MM, max(distances, default=0.0) * MM), split)
+        (min(distances, default=0.0) * MM, max(distances, default=0.0) * MM), split, vsd_delta(bop_id))
     (root / ENTRY).write_text(entry)
     files = [p for p in root.rglob("*") if p.is_file()]
     return {"scenes": len(sequences), "images": images, "instances": instances, "files": len(files),
