@@ -303,7 +303,7 @@ def _score_chunk(job, task):
     chunk, per_variant = task
     with ds_mod.open(data_path) as data:
         tables = object_tables(data.objects, op)
-        return {i: {v: scene_records(data[i], hyps.get(i, []), tables, op, delta) for v, hyps in per_variant.items()}
+        return {i: {v: scene_records(data[i], hyps[i], tables, op, delta) for v, hyps in per_variant.items()}
                 for i in chunk}
 
 
