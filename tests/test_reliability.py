@@ -155,12 +155,13 @@ def _group_ctrl_c(argv, started, cwd):
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=60)
-    left = subprocess.run(["ps", "-o", "pid=,args=", "-g", str(proc.pid)], capture_output=True, text=True).stdout
     deadline = time.time() + 10  # the workers see their parent's end within their watcher's wait
-    while left.strip() and time.time() < deadline:
+    while True:
+        left = subprocess.run(["ps", "-o", "pid=,args=", "-g", str(proc.pid)], capture_output=True,
+                              text=True).stdout.strip()
+        if not left or time.time() >= deadline:
+            return proc.returncode, err, left
         time.sleep(0.2)
-        left = subprocess.run(["ps", "-o", "pid=,args=", "-g", str(proc.pid)], capture_output=True, text=True).stdout
-    return proc.returncode, err, left.strip()
 
 
 def test_ctrl_c_to_the_process_group_stops_the_workers_with_one_line(tmp_path, tiny_data, heard_ctrl_c):
