@@ -26,6 +26,9 @@ TUNE_SCENES = 15  # the thesis tuned on 15 of each data set's 50 scenes (chapter
 # Objective name -> key of evaluate.score.summarize.
 OBJECTIVES = {"top1": "top1", "total": "total", "greedy": "total_greedy", "ar_mssd": "ar_mssd"}
 FIGURES = ("top1", "total", "total_greedy", "total_all", "total_greedy_all", "ar_mssd")
+# Ties on the objective go to these, in order: pose accuracy, then ranking. Not to time: it varies
+# from run to run, and a choice that follows it makes the tuned parameters irreproducible.
+TIE_ORDER = ("total", "ar_mssd", "total_greedy", "top1")
 
 
 def load_grid(path, estimator):
@@ -124,12 +127,16 @@ def point_id(variant, params):
 
 
 def best_point(rows, objective):
-    """The best of a stage's rows for one variant: highest objective, then least time per scene, then first.
+    """The best of a stage's rows for one variant: highest objective, then the other figures of :data:`TIE_ORDER`, then first.
+
+    Ties go to figures, never to the measured time, so the choice (and every later stage, which
+    starts from it) is the same on every run and executor; the first row is the stage's start,
+    so among points that tie on everything the configured value stays.
 
     Parameters
     ----------
     rows : list of dict
-        With the :data:`OBJECTIVES` key and ``seconds_per_scene``; NaN objectives rank last.
+        With the :data:`TIE_ORDER` keys; NaN figures rank last.
     objective : str
 
     Returns
@@ -137,12 +144,11 @@ def best_point(rows, objective):
     dict
         One of ``rows``.
     """
-    key = OBJECTIVES[objective]
+    keys = [OBJECTIVES[objective], *(k for k in TIE_ORDER if k != OBJECTIVES[objective])]
 
     def rank(item):
         n, r = item
-        value = r[key]
-        return (-(value if np.isfinite(value) else -np.inf), r["seconds_per_scene"], n)
+        return (*(-r[k] if np.isfinite(r[k]) else np.inf for k in keys), n)
 
     return min(enumerate(rows), key=rank)[1]
 

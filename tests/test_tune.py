@@ -50,12 +50,23 @@ def test_grid_points_start_first_without_repeats():
     assert tune.point_id("fgr", points[1]) != tune.point_id("fgr+icp", points[1])
 
 
-def test_best_point_by_objective_then_time_then_order():
-    rows = [{"total": np.nan, "seconds_per_scene": 0.1}, {"total": 0.5, "seconds_per_scene": 2.0},
-            {"total": 0.5, "seconds_per_scene": 1.0}, {"total": 0.5, "seconds_per_scene": 1.0},
-            {"total": 0.4, "seconds_per_scene": 0.1}]
-    assert tune.best_point(rows, "total") is rows[2]
+def test_best_point_by_objective_then_figures_then_order_never_time():
+    def row(total, ar_mssd=0.5, greedy=0.5, top1=0.5, seconds=1.0):
+        return {"total": total, "ar_mssd": ar_mssd, "total_greedy": greedy, "top1": top1,
+                "seconds_per_scene": seconds}
+
+    rows = [row(np.nan, seconds=0.1), row(0.5, ar_mssd=0.6, seconds=2.0), row(0.5, ar_mssd=0.4, seconds=0.1),
+            row(0.4, ar_mssd=0.9, seconds=0.1)]
+    assert tune.best_point(rows, "total") is rows[1]  # the tie on total goes to AR_MSSD, not to the faster
+    assert tune.best_point(rows, "ar_mssd") is rows[3]
     assert tune.best_point(rows[:1], "total") is rows[0]
+    # Tied on every figure: the first (the stage's start), whatever the times.
+    tied = [row(0.5, seconds=3.0), row(0.5, seconds=1.0), row(0.5, greedy=0.4, seconds=0.1)]
+    assert tune.best_point(tied, "total") is tied[0]
+    assert tune.best_point(tied[::-1], "total") is tied[1]
+    # Greedy before top-1, and a NaN secondary figure ranks last.
+    assert tune.best_point([row(0.5, greedy=0.4, top1=0.9), row(0.5, greedy=0.6, top1=0.1)], "total")["top1"] == 0.1
+    assert tune.best_point([row(0.5, ar_mssd=np.nan), row(0.5, ar_mssd=0.0)], "total")["ar_mssd"] == 0.0
 
 
 @pytest.mark.parametrize("text, words", [
