@@ -26,12 +26,13 @@ need_libusb() {
 setup() {
     need_libusb
     [ -x "$VENV/bin/python" ] || "$PY" -m venv "$VENV"
-    # Reinstall only when the dependency list changed.
+    # Reinstall only when the dependency list or the pinned versions changed.
     stamp="$VENV/.binsim-installed"
-    want="$(sha256sum pyproject.toml | cut -d' ' -f1)"
+    want="$(cat pyproject.toml constraints.txt | sha256sum | cut -d' ' -f1)"
     if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
         "$VENV/bin/python" -m pip install -q --upgrade pip
-        "$VENV/bin/python" -m pip install -q -e ".[test,plots,estimators,ray]"
+        # The tested versions: a new release of a dependency changed the shipped CAD and the golden piles.
+        "$VENV/bin/python" -m pip install -q -c constraints.txt -e ".[test,plots,estimators,ray]"
         echo "$want" > "$stamp"
     fi
 }

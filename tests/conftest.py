@@ -1,10 +1,36 @@
 """Shared fixtures: tiny configs and a small user mesh, so tests stay fast."""
 
-import numpy as np
-import pytest
-import trimesh
+import os
+import sys
 
-from binsim import config
+
+def _same_kernels_on_every_x86():
+    """Pin OpenBLAS's kernels and numpy's SIMD loops to the AVX2 ones, before numpy loads.
+
+    A pile is chaotic: one matrix product rounded otherwise (OpenBLAS picks its kernels by CPU,
+    SkylakeX on an AVX-512 Xeon, Haswell on an AVX2 EPYC) settles it differently, so the golden
+    piles of test_simulate held on one kind of CI machine and not on the other. Every x86 CPU
+    with AVX2 and FMA runs these, Intel and AMD alike; the variables reach the tests' child
+    processes too. docs/reliability.md, "Determinism across machines".
+    """
+    if "numpy" in sys.modules:
+        raise RuntimeError("tests/conftest.py must run before numpy is imported: it pins numpy's kernels")
+    try:
+        flags = next(line for line in open("/proc/cpuinfo") if line.startswith("flags")).split()
+    except (OSError, StopIteration):
+        return
+    if {"avx2", "fma"} <= set(flags):
+        os.environ.setdefault("OPENBLAS_CORETYPE", "Haswell")
+        os.environ.setdefault("NPY_DISABLE_CPU_FEATURES", "X86_V4 AVX512_ICL AVX512_SPR")
+
+
+_same_kernels_on_every_x86()
+
+import numpy as np  # noqa: E402 - after the kernels are pinned
+import pytest  # noqa: E402
+import trimesh  # noqa: E402
+
+from binsim import config  # noqa: E402
 
 TINY_CAMERA = ["camera.width=320", "camera.height=256", "camera.fx=412.5", "camera.fy=412.5",
                "camera.cx=159.5", "camera.cy=127.5"]

@@ -1,6 +1,7 @@
 import numpy as np
 import open3d as o3d
 import pytest
+import trimesh
 
 from binsim import simulate
 from binsim.objects import load_object
@@ -219,28 +220,26 @@ SINK = 3e-4
 TOUCH = 1e-4
 BUILTIN = ["bar", "brake_disc", "conrod", "crankshaft", "double_gear", "hollow_gear", "l_support", "large_gear",
            "pipe", "shaft", "small_gear"]
-# Their convex decompositions bridge hollows (the conrod's web pockets, the brake disc's vents):
-# neighbours rest on the bridging hulls up to 2 mm from the mesh, whatever the physics.
-BRIDGED = {"conrod", "brake_disc"}
 
 
-def _mesh_gap(model, Ta, Tb, near, radius=0.01, samples=200_000):
-    """Least distance (m) between two placed copies of a mesh about the point ``near`` (world, m)
-    where their hulls touch: dense surface samples of each within ``radius`` to the other mesh
-    (5000 over a whole crankshaft missed its contact by 1 mm)."""
+def _mesh_gap(model, Ta, Tb, on_a, on_b, radius=0.01, samples=200_000):
+    """Least distance (m) between two placed copies of a mesh about where their hulls touch
+    (``on_a``, ``on_b``: the touching points on each hull, world m): dense surface samples of each
+    within ``radius``, and the mesh point nearest its hull's touching point, to the other mesh
+    (samples alone, 0.5 mm apart on a crankshaft, can miss an edge's contact by 0.3 mm)."""
     local = np.vstack([model.mesh.vertices, model.mesh.sample(samples, seed=0)])
     a, b = model.mesh.copy().apply_transform(Ta), model.mesh.copy().apply_transform(Tb)
     gaps = []
-    for T, other in ((Ta, b), (Tb, a)):
+    for T, mine, other, near in ((Ta, a, b, on_a), (Tb, b, a, on_b)):
         pts = local @ T[:3, :3].T + T[:3, 3]
-        pts = pts[np.linalg.norm(pts - near, axis=1) < radius]
+        pts = np.vstack([pts[np.linalg.norm(pts - near, axis=1) < radius], mine.nearest.on_surface([near])[0]])
         gaps.append(point_mesh_distances(pts, other.vertices, other.faces).min())
     return min(gaps)
 
 
 def _touching(pile):
-    """(parts whose hulls touch the floor, {pair of parts whose hulls touch: the touching point on
-    the first's hull, world m})."""
+    """(parts whose hulls touch the floor, {pair of parts whose hulls touch: the touching points on
+    the first's and on the second's hull, world m})."""
     world = pile._world
     p, k, bodies = world.p, world.k, {i: pile._bodies[i] for i in pile.ids}
     floor = [i for i, b in bodies.items()
@@ -250,8 +249,18 @@ def _touching(pile):
         for j in bodies:
             points = p.getClosestPoints(bodies[i], bodies[j], TOUCH * k) if i < j else ()
             if points:
-                pairs[i, j] = np.divide(min(points, key=lambda c: c[8])[5], k)
+                c = min(points, key=lambda c: c[8])
+                pairs[i, j] = (np.divide(c[5], k), np.divide(c[6], k))
     return floor, pairs
+
+
+def _standoff(model, T, point):
+    """How far the convex decomposition stands off the mesh (m) where it is nearest ``point`` (world, m):
+    the mesh distance of the hull surface's nearest point, the part placed at ``T``."""
+    hulls = trimesh.load(model.collision_file, force="mesh").apply_scale(model.scale)
+    local = (np.asarray(point) - T[:3, 3]) @ T[:3, :3]
+    on_hull = hulls.nearest.on_surface(local[None])[0]  # (1, 3)
+    return float(point_mesh_distances(on_hull, model.mesh.vertices, model.mesh.faces)[0])
 
 
 @pytest.mark.parametrize("part", BUILTIN)
@@ -269,10 +278,14 @@ def test_resting_parts_touch_the_floor_and_each_other(part):
     for i in floor:
         low = (model.mesh.vertices @ poses[i][:3, :3].T + poses[i][:3, 3])[:, 2].min()
         assert -SINK <= low <= CONTACT, f"part {i} rests {low * 1000:.2f} mm off the floor"
-    if part not in BRIDGED:
-        for (i, j), near in pairs.items():
-            gap = _mesh_gap(model, poses[i], poses[j], near)
-            assert gap <= CONTACT, f"parts {i} and {j} touch by their hulls but are {gap * 1000:.2f} mm apart"
+    for (i, j), (on_i, on_j) in pairs.items():
+        # The physics makes hulls touch; the meshes are then as far apart as the hulls stand off
+        # them there (the conrod's pockets and the brake disc's vents are bridged, the crankshaft's
+        # curved webs stand 0.2-0.3 mm off). Bullet's margin would add 2 mm.
+        allowed = CONTACT + _standoff(model, poses[i], on_i) + _standoff(model, poses[j], on_j)
+        gap = _mesh_gap(model, poses[i], poses[j], on_i, on_j)
+        assert gap <= allowed, (f"parts {i} and {j} touch by their hulls but are {gap * 1000:.2f} mm apart "
+                                f"(hull standoff allows {allowed * 1000:.2f})")
     assert check_pile([model] * len(poses), list(poses.values()), cfg, samples=5000) <= SINK
 
 
@@ -406,7 +419,9 @@ GOLDEN_PHYSICS = dict(timestep=0.0041666667, solver_iterations=10, rolling_frict
                       settle_window=0.3, freeze_at_rest=True, settle_linear=0.02, settle_angular=0.2,
                       spawn_clearance=0.002, max_spawn_attempts=200)
 # Poses computed by drop() since issue 16 spawns parts by their centre of mass: datasets depend
-# on drop() giving these for the bin layout, bit for bit. Each case: parts,
+# on drop() giving these for the bin layout, bit for bit, with the kernels tests/conftest.py pins
+# (mixed_nofreeze re-pinned 2026-12-21 with them: the earlier Intel Xeon CI machines settled it in
+# 444 steps, an AMD EPYC takes 450; OpenBLAS's kernel choice alone changes such piles). Each case: parts,
 # changes to GOLDEN_BIN and GOLDEN_PHYSICS, seed, whether the bin is given as a mesh; then
 # n_dropped, settle_steps, settled, kept parts and the top three rows of each kept part's
 # T_world_object.
@@ -430,19 +445,19 @@ GOLDEN = {
          2.4926220038689557e-07, 8.028198592178998e-07, 0.9999999999996467, 0.012990017629238201],
     ]),
     "mixed_nofreeze": dict(parts=["pipe", "conrod", "pipe", "conrod"], bin={}, physics=dict(freeze_at_rest=False), seed=8, mesh=False,
-                n_dropped=0, settle_steps=444, settled=True, keep=[0, 1, 2, 3], poses=[
-        [-0.07236284130849702, 0.1568436328617408, 0.9849688797258994, -0.15660121444794772,
-         0.4126350308855478, -0.8943690654951032, 0.17273189042993503, 0.11957203991433842,
-         0.9080175937083181, 0.41893203448309785, -9.053245501671551e-08, 0.031139275589058577],
-        [0.7958367112575454, -0.6055112952534325, -1.831078211273248e-05, -0.06608290452050775,
-         0.6055112954745031, 0.795836711230839, 1.0491482407803072e-05, -0.1112733765451645,
-         8.219681514784048e-06, -1.94368922538744e-05, 0.999999999777322, 0.012989726840537742],
-        [0.13383644469032807, 0.11184865744105983, -0.984671358322809, 0.2788029007458893,
-         -0.7555891367647504, -0.6313974503929858, -0.1744199416360881, -0.037682239077692234,
-         -0.641227621422964, 0.7673507265037739, 7.640577051657734e-06, 0.031137762353670988],
-        [-0.9999568918395705, -0.009285174104032403, 2.098433938866474e-06, -0.3049981182756821,
-         0.009285174112436873, -0.9999568918335674, 4.0315058245391435e-06, -0.10646303261205649,
-         2.0609102457447218e-06, 4.05081635822511e-06, 0.9999999999896719, 0.012989917290390908],
+                n_dropped=0, settle_steps=450, settled=True, keep=[0, 1, 2, 3], poses=[
+        [-0.07056757842504766, 0.15765902267214887, 0.9849689586201628, -0.15654046723075524,
+         0.40240452022701717, -0.8990186046725871, 0.1727314405469327, 0.11922381949723214,
+         0.9127380889258916, 0.4085452007093184, -1.137487036780965e-06, 0.03113796955863509],
+        [0.7958367112568866, -0.6055112952521174, -1.8382763828143145e-05, -0.06608261375951563,
+         0.6055112954744681, 0.7958367112310573, 1.0476937012503129e-05, -0.11127363560909605,
+         8.28577460761106e-06, -1.9468902236056195e-05, 0.999999999776154, 0.012989725033618338],
+        [0.13171440728829384, 0.11433897165525314, -0.9846714754036054, 0.2789237150528539,
+         -0.7436060669599395, -0.645467219684907, -0.17441928073640894, -0.03825465394843311,
+         -0.6555160807280502, 0.7551812152543623, 5.820747986328682e-06, 0.031135560000633774],
+        [-0.9999568918395955, -0.009285174104082996, 2.08630477636895e-06, -0.3049981401913551,
+         0.009285174112732624, -0.9999568918329751, 4.17519519383137e-06, -0.1064630606676715,
+         2.0474474253009297e-06, 4.1943869119480455e-06, 0.9999999999891077, 0.012989918041887623],
     ]),
     "escapes": dict(parts=["conrod"] * 5, bin=dict(inner=[0.24, 0.12, 0.03]), physics={}, seed=0, mesh=False,
                 n_dropped=0, settle_steps=258, settled=True, keep=[0, 1, 2, 3, 4], poses=[
