@@ -64,15 +64,26 @@ def write_bop_csv(path, rows):
 
 
 def read_bop_csv(path):
-    """Read a BOP results CSV.
+    """Read a BOP results CSV: :func:`iter_bop_csv` as a list."""
+    return list(iter_bop_csv(path))
+
+
+# Rows converted at a time: a block's text is what is held besides the rows made, not the file's
+# (a million-row file held as text took 2 GB); large enough that numpy converts the poses.
+_BLOCK_ROWS = 50_000
+
+
+def iter_bop_csv(path):
+    """The rows of a BOP results CSV, read and converted a block at a time.
 
     A row whose ids can be read but whose pose, score or time cannot (too few fields, not
     numbers) is kept with NaN in their place: scoring counts it as an invalid hypothesis of
-    its scene (:func:`evaluate.score.valid_hypotheses`) instead of failing the file.
+    its scene (:func:`evaluate.score.valid_hypotheses`) instead of failing the file. Blank
+    lines are skipped.
 
-    Returns
-    -------
-    list of dict
+    Yields
+    ------
+    dict
         ``scene_id``, ``im_id``, ``obj_id`` int, ``score`` float, ``T`` (4, 4)
         float ``T_camera_object`` in metres, ``time`` float.
 
@@ -80,28 +91,47 @@ def read_bop_csv(path):
     ------
     UsageError
         No such file, missing columns, or a row whose ``scene_id``, ``im_id`` or ``obj_id``
-        is not an integer (it cannot be attributed to a scene).
+        is not an integer (it cannot be attributed to a scene); raised when the reading
+        reaches it, rows before it having been yielded.
     """
     path = Path(path)
     if not path.exists():
         raise UsageError(f"results file not found: {path}")
     with path.open(newline="", errors="replace") as f:
-        reader = csv.DictReader(f)
-        missing = set(BOP_FIELDS) - set(reader.fieldnames or [])
+        reader = csv.reader(f)
+        header = next(reader, [])
+        missing = set(BOP_FIELDS) - set(header)
         if missing:
             raise UsageError(f"{path}: not a BOP results CSV (missing columns {', '.join(sorted(missing))})")
-        rows = list(reader)
+        column = {name: i for i, name in enumerate(header)}  # a repeated name: its last column, as csv.DictReader
+        block = []
+        for fields in reader:
+            if fields:
+                block.append((reader.line_num, fields))
+            if len(block) == _BLOCK_ROWS:
+                yield from _block_rows(block, column, path)
+                block = []
+        yield from _block_rows(block, column, path)
+
+
+def _block_rows(block, column, path):
+    """The row dicts of ``[(line number, fields)]`` (see :func:`iter_bop_csv`); a missing field reads as None."""
+    def field(fields, name):
+        i = column[name]
+        return fields[i] if i < len(fields) else None
+
     out = []
-    for line, row in enumerate(rows, start=2):
+    for line, fields in block:
         ids = {}
         for key in ("scene_id", "im_id", "obj_id"):
             try:
-                ids[key] = int(row[key])
+                ids[key] = int(field(fields, key))
             except (TypeError, ValueError):
-                raise invalid(key, row[key], "an integer", what="results column",
+                raise invalid(key, field(fields, key), "an integer", what="results column",
                               where=f"{path}, line {line}") from None
-        out.append({**ids, "score": _number(row["score"]), "time": _number(row["time"])})
-    for row, T in zip(out, _poses([r["R"] for r in rows], [r["t"] for r in rows])):
+        out.append({**ids, "score": _number(field(fields, "score")), "time": _number(field(fields, "time"))})
+    poses = _poses([field(f, "R") for _, f in block], [field(f, "t") for _, f in block])
+    for row, T in zip(out, poses):
         row["T"] = T
     return out
 
@@ -167,7 +197,7 @@ def read_hypotheses(path, obj_ids, image_index=None):
     """
     names = {i: o for o, i in obj_ids.items()}
     by_scene = {}
-    for row in read_bop_csv(path):
+    for row in iter_bop_csv(path):
         if row["obj_id"] not in names:
             raise UsageError(f"{path}: obj_id {row['obj_id']} is not one of the dataset's objects {obj_ids}")
         image = (row["scene_id"], row["im_id"])
