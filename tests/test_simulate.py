@@ -226,7 +226,7 @@ def _mesh_gap(model, Ta, Tb, on_a, on_b, radius=0.01, samples=200_000):
     """Least distance (m) between two placed copies of a mesh about where their hulls touch
     (``on_a``, ``on_b``: the touching points on each hull, world m): dense surface samples of each
     within ``radius``, and the mesh point nearest its hull's touching point, to the other mesh
-    (samples alone, 0.5 mm apart on a crankshaft, can miss an edge's contact by 0.3 mm)."""
+    (samples alone gave 0.28 mm for a crankshaft pair 0.05 mm apart: an edge contact between samples)."""
     local = np.vstack([model.mesh.vertices, model.mesh.sample(samples, seed=0)])
     a, b = model.mesh.copy().apply_transform(Ta), model.mesh.copy().apply_transform(Tb)
     gaps = []
@@ -280,8 +280,9 @@ def test_resting_parts_touch_the_floor_and_each_other(part):
         assert -SINK <= low <= CONTACT, f"part {i} rests {low * 1000:.2f} mm off the floor"
     for (i, j), (on_i, on_j) in pairs.items():
         # The physics makes hulls touch; the meshes are then as far apart as the hulls stand off
-        # them there (the conrod's pockets and the brake disc's vents are bridged, the crankshaft's
-        # curved webs stand 0.2-0.3 mm off). Bullet's margin would add 2 mm.
+        # them there (the conrod's pockets and the brake disc's vents are bridged, up to 8 mm off;
+        # the crankshaft's webs up to 0.22 mm, docs/physics.md). Bullet's margin adds 2 mm: with
+        # exact_contact false this fails on every built-in part tried.
         allowed = CONTACT + _standoff(model, poses[i], on_i) + _standoff(model, poses[j], on_j)
         gap = _mesh_gap(model, poses[i], poses[j], on_i, on_j)
         assert gap <= allowed, (f"parts {i} and {j} touch by their hulls but are {gap * 1000:.2f} mm apart "
