@@ -72,3 +72,25 @@ def test_wheel_installed_outside_the_repository_finds_its_parts_and_configs(tmp_
     out = _run(["bench", "run", ESTIMATOR, "--data", "datasets/conrod.h5", "--no-icp", "--workers", "1",
                 "--quiet"], work, env)
     assert f"| {ESTIMATOR} |" in out and (work / "results" / "conrod" / "summary.json").exists()
+
+
+def test_constraints_pin_every_dependency_within_its_range():
+    # ./dev.sh and CI install constraints.txt's versions; a range changed in pyproject.toml
+    # without a new pin would leave CI on a version the range forbids, or unpinned.
+    import tomllib
+
+    from packaging.requirements import Requirement
+    from packaging.utils import canonicalize_name
+
+    project = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
+    wanted = [Requirement(r) for r in project["dependencies"]]
+    wanted += [Requirement(r) for extra in project["optional-dependencies"].values() for r in extra]
+    pins = {}
+    for line in (REPO / "constraints.txt").read_text().splitlines():
+        if line.strip() and not line.startswith("#"):
+            name, version = line.split("==")
+            pins[canonicalize_name(name)] = version.strip()
+    for req in wanted:
+        pin = pins.get(canonicalize_name(req.name))
+        assert pin is not None, f"constraints.txt does not pin {req.name}"
+        assert req.specifier.contains(pin, prereleases=True), f"constraints.txt: {req.name}=={pin} is outside {req}"
