@@ -69,6 +69,28 @@ def package_versions(names=_PACKAGES):
     return out
 
 
+def cpu_kernels():
+    """The BLAS kernels and numpy SIMD targets this process computes with: a pile is chaotic, so
+    they shape it as much as the versions do (docs/reliability.md, "Determinism across machines").
+
+    Returns
+    -------
+    dict
+        ``blas``: ``"<library> <version> <kernels>"`` of each BLAS loaded (threadpoolctl);
+        ``numpy_simd``: the dispatch targets numpy uses.
+    """
+    from threadpoolctl import threadpool_info
+
+    blas = sorted({f"{i['internal_api']} {i['version']} {i.get('architecture', '?')}"
+                   for i in threadpool_info() if i["user_api"] == "blas"})
+    try:  # numpy prints these (show_runtime) but lists them only privately
+        from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+        simd = [t for t in __cpu_dispatch__ if __cpu_features__.get(t)]
+    except ImportError:
+        simd = ["unknown"]
+    return {"blas": blas, "numpy_simd": simd}
+
+
 def config_digest(config):
     """Stable hash of a resolved config, stored as ``config_digest``; resume compares the run's ``fingerprint``."""
     return hashlib.sha256(json.dumps(config, sort_keys=True).encode()).hexdigest()
@@ -402,7 +424,7 @@ class DatasetWriter:
                        seed=self.config["seed"], config=yaml.safe_dump(self.config, sort_keys=False),
                        config_digest=config_digest(self.config), n_scenes=self.n_scenes,
                        run=json.dumps(self.record), fingerprint=self.fingerprint,
-                       versions=json.dumps(package_versions()))
+                       versions=json.dumps(package_versions()), kernels=json.dumps(cpu_kernels()))
         objects = f.create_group("objects")
         for model in models:
             if model.name not in objects:

@@ -1,5 +1,7 @@
 """Dataset format 2: the point cloud is derived from depth on read, bit for bit what format 1 stored."""
 
+import json
+import os
 import subprocess
 import sys
 from dataclasses import replace
@@ -115,3 +117,13 @@ def test_info_shows_bytes_per_scene_by_array(made):
         depth = np.mean([g["frames/000/captures/00/depth"].id.get_storage_size() for g in f["scenes"].values()])
     assert f"depth {depth / 1e3:,.1f} kB" in line and "depth_clean" in line and "instance" in line
     assert "format_version 3" in shown
+
+
+def test_a_dataset_records_the_kernels_it_was_computed_with(made):
+    with h5py.File(made[0], "r") as f:
+        kernels = json.loads(f.attrs["kernels"])
+    assert set(kernels) == {"blas", "numpy_simd"} and kernels["numpy_simd"]
+    assert kernels["blas"] and all(b.startswith("openblas ") for b in kernels["blas"])
+    if os.environ.get("OPENBLAS_CORETYPE") == "Haswell":  # tests/conftest.py pins these on AVX2 machines
+        assert all(b.endswith(" Haswell") for b in kernels["blas"])
+        assert not {"X86_V4", "AVX512_ICL", "AVX512_SPR"} & set(kernels["numpy_simd"])
