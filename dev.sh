@@ -12,7 +12,9 @@ PY="${PYTHON:-python3}"
 
 need_libusb() {
     # open3d links against libusb-1.0 but does not ship it.
-    if ldconfig -p 2>/dev/null | grep -q 'libusb-1\.0\.so\.0'; then return 0; fi
+    # grep reads to the end: with -q it may exit first, ldconfig dies of SIGPIPE and pipefail
+    # failed the check (2 runs in 50), so set-up ran apt-get for a library already there.
+    if ldconfig -p 2>/dev/null | grep 'libusb-1\.0\.so\.0' >/dev/null; then return 0; fi
     if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
         echo "installing libusb-1.0-0 (needed by open3d) ..." >&2
         DEBIAN_FRONTEND=noninteractive apt-get update -qq
