@@ -7,16 +7,17 @@ import sys
 def _same_kernels_on_every_x86():
     """Pin OpenBLAS's kernels and numpy's SIMD loops to the AVX2 ones, before numpy loads.
 
-    A pile is chaotic: one matrix product rounded otherwise (OpenBLAS picks its kernels by CPU,
-    SkylakeX on an AVX-512 Xeon, Haswell on an AVX2 EPYC) settles it differently, so the golden
-    piles of test_simulate held on one kind of CI machine and not on the other. Every x86 CPU
+    A pile is chaotic: one matrix product rounded otherwise settles it differently (OpenBLAS picks
+    its kernels by CPU: Haswell on an AVX2 EPYC, AVX-512 ones on a Xeon that has them), so the
+    golden piles of test_simulate held on one kind of CI machine and not on the other. Every x86 CPU
     with AVX2 and FMA runs these, Intel and AMD alike; the variables reach the tests' child
     processes too. docs/reliability.md, "Determinism across machines".
     """
     if "numpy" in sys.modules:
         raise RuntimeError("tests/conftest.py must run before numpy is imported: it pins numpy's kernels")
     try:
-        flags = next(line for line in open("/proc/cpuinfo") if line.startswith("flags")).split()
+        with open("/proc/cpuinfo") as f:
+            flags = next(line for line in f if line.startswith("flags")).split()
     except (OSError, StopIteration):
         return
     if {"avx2", "fma"} <= set(flags):
