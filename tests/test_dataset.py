@@ -124,6 +124,6 @@ def test_a_dataset_records_the_kernels_it_was_computed_with(made):
         kernels = json.loads(f.attrs["kernels"])
     assert set(kernels) == {"blas", "numpy_simd"} and kernels["numpy_simd"]
     assert kernels["blas"] and all(b.startswith("openblas ") for b in kernels["blas"])
-    if os.environ.get("OPENBLAS_CORETYPE") == "Haswell":  # tests/conftest.py pins these on AVX2 machines
-        assert all(b.endswith(" Haswell") for b in kernels["blas"])
-        assert not {"X86_V4", "AVX512_ICL", "AVX512_SPR"} & set(kernels["numpy_simd"])
+    if "OPENBLAS_CORETYPE" in os.environ:  # tests/conftest.py pins these on AVX2 machines
+        assert all(b.endswith(" " + os.environ["OPENBLAS_CORETYPE"]) for b in kernels["blas"])
+        assert not set(os.environ.get("NPY_DISABLE_CPU_FEATURES", "").split()) & set(kernels["numpy_simd"])

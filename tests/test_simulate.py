@@ -254,10 +254,10 @@ def _touching(pile):
     return floor, pairs
 
 
-def _standoff(model, T, point):
-    """How far the convex decomposition stands off the mesh (m) where it is nearest ``point`` (world, m):
-    the mesh distance of the hull surface's nearest point, the part placed at ``T``."""
-    hulls = trimesh.load(model.collision_file, force="mesh").apply_scale(model.scale)
+def _standoff(model, hulls, T, point):
+    """How far the convex decomposition ``hulls`` (the model's, metres) stands off the mesh (m) where
+    it is nearest ``point`` (world, m): the mesh distance of the hull surface's nearest point, the
+    part placed at ``T``."""
     local = (np.asarray(point) - T[:3, 3]) @ T[:3, :3]
     on_hull = hulls.nearest.on_surface(local[None])[0]  # (1, 3)
     return float(point_mesh_distances(on_hull, model.mesh.vertices, model.mesh.faces)[0])
@@ -278,12 +278,13 @@ def test_resting_parts_touch_the_floor_and_each_other(part):
     for i in floor:
         low = (model.mesh.vertices @ poses[i][:3, :3].T + poses[i][:3, 3])[:, 2].min()
         assert -SINK <= low <= CONTACT, f"part {i} rests {low * 1000:.2f} mm off the floor"
+    hulls = trimesh.load(model.collision_file, force="mesh").apply_scale(model.scale)  # one nearest-point tree
     for (i, j), (on_i, on_j) in pairs.items():
         # The physics makes hulls touch; the meshes are then as far apart as the hulls stand off
         # them there (the conrod's pockets and the brake disc's vents are bridged, up to 8 mm off;
         # the crankshaft's webs up to 0.22 mm, docs/physics.md). Bullet's margin adds 2 mm: with
         # exact_contact false this fails on every built-in part tried.
-        allowed = CONTACT + _standoff(model, poses[i], on_i) + _standoff(model, poses[j], on_j)
+        allowed = CONTACT + _standoff(model, hulls, poses[i], on_i) + _standoff(model, hulls, poses[j], on_j)
         gap = _mesh_gap(model, poses[i], poses[j], on_i, on_j)
         assert gap <= allowed, (f"parts {i} and {j} touch by their hulls but are {gap * 1000:.2f} mm apart "
                                 f"(hull standoff allows {allowed * 1000:.2f})")
