@@ -613,6 +613,16 @@ class Dataset(Reader):
         scene.index = i
         return scene
 
+    def ground_truth(self, i):
+        """Scene ``i``'s ground truth (:meth:`binsim.reader.Reader.ground_truth`), read without its images."""
+        name, k = self._frames[self._checked(i)]
+        g = self._f["scenes"][name]
+        fg, cg = (g, g) if k is None else (g["frames"][f"{k:03d}"], g["frames"][f"{k:03d}"]["captures"]["00"])
+        ids = fg["gt_id"][()] if "gt_id" in fg else np.arange(len(fg["gt_object"]))
+        return {"gt_object": _names(fg["gt_object"][()]), "gt_id": ids,
+                "gt_T_camera_object": fg["gt_T_camera_object"][()], "visib_fract": cg["visib_fract"][()],
+                "K": fg["K"][()], "image_size": cg["depth"].shape[::-1]}
+
     def sha256(self):
         """Hex SHA-256 of the file's bytes."""
         return file_sha256(self.path)

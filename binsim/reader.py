@@ -223,6 +223,20 @@ class Reader(abc.ABC):
     def __getitem__(self, i):
         return self._scene(self._checked(i))
 
+    def ground_truth(self, i):
+        """What scores depend on of scene ``i``, without its images (:func:`binsim.gt_digest.frame_digest`).
+
+        Returns
+        -------
+        dict
+            ``gt_object`` (K,) str, ``gt_id`` (K,) int, ``gt_T_camera_object`` (K, 4, 4) m,
+            ``visib_fract`` (K,), ``K`` (3, 3), ``image_size`` (width, height). This default
+            reads the whole scene; a reader that can read less overrides it.
+        """
+        s = self[i]
+        return {"gt_object": list(s.gt_object), "gt_id": s.ids, "gt_T_camera_object": s.gt_T_camera_object,
+                "visib_fract": s.visib_fract, "K": s.K, "image_size": s.depth.shape[::-1]}
+
     def _checked(self, i):
         """``i`` if it indexes a scene, else IndexError."""
         if not 0 <= i < len(self):

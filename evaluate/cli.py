@@ -7,6 +7,9 @@ from binsim.errors import Parser, UsageError, dispatch
 from binsim import parallel
 from .operating_point import OperatingPoint
 
+# Where bench writes by default: never results/, which holds the committed study (git-ignored).
+RUNS = Path("runs")
+
 
 def _parser():
     p = Parser(prog="bench", description="Benchmark 6D pose estimators on binsim datasets.")
@@ -22,7 +25,10 @@ def _parser():
     r.add_argument("--scenes", metavar="RANGE", help="START:STOP, A-B or 3,5,8 (default all)")
     parallel.add_arguments(r, "processes (or Ray actors) per estimator, one CPU each (default: all CPUs)")
     r.add_argument("--timeout", type=float, help="seconds one scene may take (default 900)")
-    r.add_argument("--out", type=Path, help="run folder (default results/<dataset name>)")
+    r.add_argument("--out", type=Path, help="run folder (default runs/<dataset name>; results/ holds the committed "
+                                            "study, which no default writes)")
+    r.add_argument("--tuning-scenes", metavar="RANGE",
+                   help="scenes the --params were tuned on (bench tune --scenes): reported apart from the held-out ones")
     r.add_argument("--resume", action="store_true", help="finish an interrupted run in --out")
     r.add_argument("--overwrite", action="store_true", help="discard an earlier run in --out")
     r.add_argument("--no-icp", action="store_true", help="do not also report <estimator>+icp")
@@ -50,7 +56,7 @@ def _parser():
     t.add_argument("--objective", help="top1, total, greedy or ar_mssd (default: the grid file's, else total)")
     parallel.add_arguments(t, "processes (or Ray actors), one CPU each (default: all CPUs)")
     t.add_argument("--timeout", type=float, help="seconds one scene may take (default 900)")
-    t.add_argument("--out", type=Path, help="output folder (default results/<dataset name>/tune-<estimator>)")
+    t.add_argument("--out", type=Path, help="output folder (default runs/<dataset name>/tune-<estimator>)")
     t.add_argument("--resume", action="store_true", help="finish an interrupted tuning in --out")
     t.add_argument("--overwrite", action="store_true", help="discard an earlier tuning in --out")
     t.add_argument("--config", type=Path, help="bench config YAML for the operating point")
@@ -62,6 +68,12 @@ def _parser():
                         "METHOD_DATASET-SPLIT.csv or METHOD.csv, one per method")
     s.add_argument("--data", type=Path, required=True,
                    help="binsim dataset (.h5) or BOP dataset directory (root or split folder)")
+    s.add_argument("--scenes", metavar="RANGE",
+                   help="scenes to score, START:STOP, A-B or 3,5,8 (default: the scenes each CSV's sidecar holds; "
+                        "every scene of the dataset for a CSV without one)")
+    s.add_argument("--tuning-scenes", metavar="RANGE",
+                   help="scenes the parameters were tuned on, reported apart (default: the sidecars' record)")
+    s.add_argument("--out", type=Path, help="also write summary.json (full precision) and summary.md here")
     s.add_argument("--config", type=Path, help="bench config YAML for the operating point")
     s.add_argument("--workers", type=int, help="scoring processes, one CPU each (default: the bench config's, "
                                                "else all CPUs; one for fewer than 5000 hypotheses)")
@@ -77,7 +89,7 @@ def _parser():
                                    "write summary.json / summary.md. See docs/changes.md.")
     c.add_argument("methods", nargs="+", metavar="METHOD", help="e.g. iaod-model1 iaod-model4 geometric")
     c.add_argument("--data", type=Path, required=True, help="sequence dataset (.h5)")
-    c.add_argument("--out", type=Path, help="run folder (default results/changes/<dataset name>)")
+    c.add_argument("--out", type=Path, help="run folder (default runs/changes/<dataset name>)")
     c.add_argument("--captures", type=int, help="captures per state given to each method (default: what it uses)")
     parallel.add_arguments(c, "processes (or Ray actors) per method, one CPU each (default: all CPUs)")
     c.add_argument("--timeout", type=float, help="seconds one pair may take (default 900)")
@@ -118,24 +130,22 @@ def _default_data(cfg, quiet):
 
 
 def cmd_run(args):
-    from .bench import dataset_name, invalid_note, load_bench_config, run_benchmark, summary_table, variant_names
+    from .bench import RunOptions, dataset_name, invalid_note, load_bench_config, run_benchmark, summary_table, \
+        variant_names
 
     cfg = load_bench_config(args.config)
-    if args.resume and args.overwrite:
-        raise UsageError("--resume and --overwrite exclude each other")
-    names = args.estimators or cfg["estimators"]
-    variant_names(names, cfg["icp"])  # unknown names fail before any dataset is generated
-    data = args.data or _default_data(cfg, args.quiet)
-    out = args.out or (Path(cfg["out"]) if args.data is None else Path("results") / dataset_name(data))
     parallel.check_executor(args.executor, args.workers, args.address)
-    workers = args.workers or cfg["workers"] or parallel.available_cpus()
+    opts = RunOptions(workers=args.workers or cfg["workers"] or parallel.available_cpus(),
+                      timeout=_timeout(args, cfg), executor=args.executor, address=args.address,
+                      with_icp=cfg["icp"] and not args.no_icp, protocol=args.protocol or cfg["protocol"],
+                      op=OperatingPoint.from_config(cfg), resume=args.resume, overwrite=args.overwrite)
+    names = args.estimators or cfg["estimators"]
+    variant_names(names, opts.with_icp)  # unknown names fail before any dataset is generated
+    data = args.data or _default_data(cfg, args.quiet)
+    out = args.out or (Path(cfg["out"]) if args.data is None else RUNS / dataset_name(data))
     progress, bars = _bars(args.quiet, "scene")
     try:
-        summary = run_benchmark(names, data, out, args.scenes, workers, _timeout(args, cfg),
-                                resume=args.resume, overwrite=args.overwrite,
-                                with_icp=cfg["icp"] and not args.no_icp, progress=progress,
-                                executor=args.executor, address=args.address, params_files=args.params,
-                                op=OperatingPoint.from_config(cfg), protocol=args.protocol or cfg["protocol"])
+        summary = run_benchmark(names, data, out, args.scenes, args.params, progress, args.tuning_scenes, opts)
     finally:
         for bar in bars.values():
             bar.close()
@@ -186,7 +196,7 @@ def cmd_tune(args):
     if args.resume and args.overwrite:
         raise UsageError("--resume and --overwrite exclude each other")
     parallel.check_executor(args.executor, args.workers, args.address)
-    out = args.out or Path("results") / dataset_name(args.data) / f"tune-{args.estimator}"
+    out = args.out or RUNS / dataset_name(args.data) / f"tune-{args.estimator}"
     workers = args.workers or cfg["workers"] or parallel.available_cpus()
     progress, bars = _bars(args.quiet, "task")
     t0 = time.monotonic()
@@ -208,7 +218,7 @@ def cmd_tune(args):
 def cmd_score(args):
     from tqdm import tqdm
 
-    from .bench import invalid_note, load_bench_config, score_results, summary_table
+    from .bench import invalid_note, load_bench_config, score_results, summary_table, write_summary
 
     cfg = load_bench_config(args.config)
     parallel.check_executor("local", args.workers)
@@ -227,12 +237,20 @@ def cmd_score(args):
         bars[0].update(n)
 
     try:
-        summary = score_results(args.data, csvs, OperatingPoint.from_config(cfg),
-                                workers=args.workers or cfg["workers"] or parallel.available_cpus(), progress=progress)
+        summary = score_results(args.data, csvs, OperatingPoint.from_config(cfg), args.scenes,
+                                args.workers or cfg["workers"] or parallel.available_cpus(), progress=progress,
+                                tuning_scenes=args.tuning_scenes)
     finally:
         for bar in bars:
             bar.close()
+    for method, what in summary["scored"].items():
+        print(f"{method}: scored scenes {what['scenes']} of {args.data} ({what['why']}); rows for scenes "
+              f"{what['with_rows']}; ground truth {summary['ground_truth'][:12]}")
+    print()
     print(summary_table(summary))
+    if args.out:
+        write_summary(args.out, summary)
+        print(f"wrote {args.out}/summary.json and summary.md")
     _note(invalid_note(summary))
 
 
@@ -276,7 +294,7 @@ def cmd_changes(args):
     if args.captures is not None and args.captures < 1:
         raise UsageError(f"--captures {args.captures}: must be >= 1")
     parallel.check_executor(args.executor, args.workers, args.address)
-    out = args.out or Path("results") / "changes" / dataset_name(args.data)
+    out = args.out or RUNS / "changes" / dataset_name(args.data)
     workers = args.workers or cfg["workers"] or parallel.available_cpus()
     progress, bars = _bars(args.quiet, "pair")
     try:

@@ -74,8 +74,8 @@ def pick_and_remove(estimator, scene, name, model, icp):
     -------
     poses, refined : list of ((4, 4) float, float)
         Picks and their ICP refinements (empty without ``icp``), score ``1 / (1 + step)``.
-    misses : int
-        Calls that returned no pose.
+    misses : list of int
+        The calls (0 = the first, on the whole scene) that returned no pose.
     t_est, t_icp : float
         Seconds of estimation and of ICP.
     """
@@ -83,7 +83,7 @@ def pick_and_remove(estimator, scene, name, model, icp):
     remaining = [k for k, g in enumerate(scene.gt_object) if g == name]
     T_gt = scene.gt_T_camera_object
     pts = model.model_points.astype(np.float64)
-    poses, refined, misses, t_est, t_icp = [], [], 0, 0.0, 0.0
+    poses, refined, misses, t_est, t_icp = [], [], [], 0.0, 0.0
     keep = np.ones(len(scene.points), dtype=bool)
     for step in range(len(remaining)):
         view = replace(scene, points=scene.points[keep], pixel=scene.pixel[keep])
@@ -91,7 +91,7 @@ def pick_and_remove(estimator, scene, name, model, icp):
         hyps = estimator.estimate(view)
         t_est += time.perf_counter() - t0
         if not hyps:
-            misses += 1
+            misses.append(step)
             k = remaining.pop(int(np.argmax(scene.visib_fract[remaining])))
             keep &= labels != k
             continue
@@ -115,7 +115,7 @@ def one_pick(estimator, scene, model, icp):
 
     Returns
     -------
-    As :func:`pick_and_remove`: at most one pose (score 1), its refinement, misses (0 or 1), times.
+    As :func:`pick_and_remove`: at most one pose (score 1), its refinement, misses ([] or [0]), times.
     """
     t0 = time.perf_counter()
     hyps = estimator.estimate(scene)[:1]
@@ -126,7 +126,7 @@ def one_pick(estimator, scene, model, icp):
         t0 = time.perf_counter()
         refined = [(r.T_camera_object, 1.0) for r in refine(hyps, scene.points, model, **icp)]
         t_icp = time.perf_counter() - t0
-    return poses, refined, int(not hyps), t_est, t_icp
+    return poses, refined, [] if hyps else [0], t_est, t_icp
 
 
 def estimate_index(job, fitted, data, index):
@@ -153,11 +153,12 @@ def estimate_scene(job, fitted, scene, config):
     dict
         ``index``, ``status``, ``time``, ``icp_time`` [s], ``hyps`` and ``icp_hyps``: lists
         of ``[object, T (4x4 nested lists, m), score]``; ``misses``: {object: calls that
-        returned no pose} of a single-pose estimator ({} for a multi-pose one).
+        returned no pose} of a single-pose estimator ({} for a multi-pose one); ``first_miss``: the
+        objects whose first call, on the whole scene, returned no pose (their top-1 is a miss).
     """
     scene = crop_scene(scene, config, bin_margin(model for _, model, _ in fitted.values()))
     out = {"index": scene.index, "status": "ok", "time": 0.0, "icp_time": 0.0, "hyps": [], "icp_hyps": [],
-           "misses": {}}
+           "misses": {}, "first_miss": []}
     for name, (estimator, model, variant) in fitted.items():
         icp = job["icp"].get(name) if job["with_icp"] and "icp" in job else None
         t_base = out["time"]
@@ -171,14 +172,13 @@ def estimate_scene(job, fitted, scene, config):
                 t0 = time.perf_counter()
                 refined = [(h.T_camera_object, h.score) for h in refine(hyps, scene.points, model, **icp)]
                 out["icp_time"] += time.perf_counter() - t0
-        elif job.get("protocol", "deleted") == "resettled":
-            poses, refined, misses, t_est, t_icp = one_pick(estimator, scene, model, icp)
-            out["misses"][name] = misses
-            out["time"] += t_est
-            out["icp_time"] += t_icp
         else:
-            poses, refined, misses, t_est, t_icp = pick_and_remove(estimator, scene, name, model, icp)
-            out["misses"][name] = misses
+            resettled = job.get("protocol", "deleted") == "resettled"
+            poses, refined, misses, t_est, t_icp = (one_pick(estimator, scene, model, icp) if resettled else
+                                                    pick_and_remove(estimator, scene, name, model, icp))
+            out["misses"][name] = len(misses)
+            if 0 in misses:
+                out["first_miss"].append(name)
             out["time"] += t_est
             out["icp_time"] += t_icp
         if variant is not None:

@@ -10,7 +10,7 @@ from binsim.errors import UsageError
 
 from . import estimators as est_mod
 from . import results
-from .bench import dataset_sha256
+from .bench import DatasetRef, dataset_sha256
 
 OVERLAY_SCENES = 3
 
@@ -103,17 +103,25 @@ def _read_json(path):
 
 
 def dataset_path(run):
-    """The run's dataset: as recorded, else relative to a folder above the run; checked by SHA-256."""
+    """The run's dataset: as recorded, else relative to a folder above the run; checked by SHA-256, else by
+    the ground-truth digest of the scenes the run scored (a regenerated file of the same piles is accepted)."""
     recorded = Path(run.summary["dataset"])
     candidates = [recorded] + ([] if recorded.is_absolute() else
                                [p / recorded for p in run.path.resolve().parents])
     path = next((p for p in candidates if p.exists()), None)
     if path is None:
         raise UsageError(f"{run.path}: its dataset {recorded} is not found (run bench report where bench run ran)")
-    sha = run.summary.get("dataset_sha256")
-    if sha and dataset_sha256(path) != sha:
-        raise UsageError(f"{path} is not the dataset {run.path} was scored on (its SHA-256 differs)")
-    return path
+    sha, recorded = run.summary.get("dataset_sha256"), run.summary.get("ground_truth")
+    if not sha or dataset_sha256(path) == sha:
+        return path
+    if recorded is None:
+        raise UsageError(f"{path} is not the dataset {run.path} was scored on (its SHA-256 differs, and the run "
+                         "predates ground-truth digests)")
+    found = DatasetRef.open(path).digest(run.summary["scenes"])
+    if found != recorded:
+        raise UsageError(f"{path} is not the dataset {run.path} was scored on: ground truth {found[:12]} at its "
+                         f"scenes, the run's {recorded[:12]} (other piles)")
+    return path  # the same ground truth in another file: a regenerated dataset
 
 
 def check_scenes(run, scenes):

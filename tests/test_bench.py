@@ -104,7 +104,10 @@ def test_score_cli_matches_run(tiny_data, tmp_path, capsys):
     table = (tmp_path / "summary.md").read_text().splitlines()[2]
     capsys.readouterr()
     assert main(["score", str(tmp_path / "ppf_conrod-test.csv"), "--data", str(tiny_data)]) == 0
-    scored = capsys.readouterr().out.splitlines()[2]
+    out = capsys.readouterr().out.splitlines()
+    # It says what it scored: the scenes the sidecar holds, and the ground truth they were checked against.
+    assert out[0].startswith(f"ppf: scored scenes 0..2 (3 scenes) of {tiny_data} (sidecar)")
+    scored = out[out.index("") + 3]
     # Same estimator, part and recall columns (timing columns are not in the CSV-only score).
     assert scored.split("|")[1:6] == table.split("|")[1:6]
     # The progress callback (the bar of bench score) hears of every scene, chunk by chunk, in order of ending.
@@ -219,5 +222,5 @@ def test_resettled_protocol_makes_one_pick_per_frame_of_a_pick_sequence(tmp_path
 
 def test_results_files_are_named_as_bop_toolkit_parses_them():
     # METHOD_DATASET-SPLIT.csv: bop_toolkit splits at "_" and "-", so the dataset's name loses them.
-    assert bench._csv_name("ppf+icp", Path("datasets/my_bin-2.h5")) == "ppf-icp_mybin2-test.csv"
-    assert bench._csv_name("fgr", Path("datasets/conrod.h5")) == "fgr_conrod-test.csv"
+    assert bench.csv_name("ppf+icp", "my_bin-2") == "ppf-icp_mybin2-test.csv"
+    assert bench.csv_name("fgr", "conrod") == "fgr_conrod-test.csv"

@@ -4,7 +4,7 @@ generate:                         # ... made like this when it is missing
   object: conrod
   scenes: 50
   seed: 0
-out: results/conrod               # run folder: CSVs, progress, summary
+out: runs/conrod                  # run folder: CSVs, progress, summary (results/ holds the committed study)
 estimators: [ppf, fgr]            # run when none are named on the command line
 icp: true                         # also report each estimator refined by ICP (<name>+icp)
 protocol: deleted                 # single-pose estimators (fgr, ransac): deleted = the thesis' pick-and-remove,
