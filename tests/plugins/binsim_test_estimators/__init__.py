@@ -89,3 +89,30 @@ class Blind(Estimator):
 
     def estimate(self, scene):
         return []
+
+
+class Late(Estimator):
+    """A single-pose estimator that misses on the whole scene and then picks right: the first call of each
+    scene returns no pose, later calls the exact pose of the remaining instance with the most points
+    (it reads the ground truth the scene carries, which a real estimator never does)."""
+
+    multi_pose = False
+
+    def __init__(self, seed=0):
+        self.seed = seed
+
+    def fit(self, model):
+        self.name_ = model.name
+        self.seen_ = set()
+        return self
+
+    def estimate(self, scene):
+        if scene.index not in self.seen_:
+            self.seen_.add(scene.index)
+            return []
+        labels = scene.instance.ravel()[scene.pixel]
+        mine = [k for k, g in enumerate(scene.gt_object) if g == self.name_]
+        counts = [np.count_nonzero(labels == k) for k in mine]
+        if not mine or max(counts) == 0:
+            return []
+        return [Hypothesis(scene.gt_T_camera_object[mine[int(np.argmax(counts))]], 1.0)]
