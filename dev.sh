@@ -4,6 +4,7 @@
 #   ./dev.sh demo                       setup, then: binsim generate --object conrod --scenes 50
 #   ./dev.sh test [pytest args]         setup, then the test suite
 #   ./dev.sh study                      setup, then the thesis study into results/ (long, resumable)
+#   ./dev.sh study --check [ARGS]       setup, then regenerate the study's scenes and re-score its committed CSVs
 #   ./dev.sh binsim|bench ARGS...       setup, then the named command
 set -euo pipefail
 cd "$(dirname "$0")"
@@ -44,7 +45,10 @@ case "$cmd" in
     setup) setup ;;
     demo)  setup; exec "$VENV/bin/binsim" generate --object conrod --scenes 50 "$@" ;;
     test)  setup; exec "$VENV/bin/python" -m pytest "$@" ;;
-    study) setup; PATH="$PWD/$VENV/bin:$PATH" exec scripts/reference_study.sh ;;
+    study) setup
+           # --check: regenerate the study's scenes and re-score its committed CSVs (scripts/study_check.py).
+           if [ "${1:-}" = --check ]; then shift; exec "$VENV/bin/python" scripts/study_check.py "$@"; fi
+           PATH="$PWD/$VENV/bin:$PATH" exec scripts/reference_study.sh ;;
     binsim|bench) setup; exec "$VENV/bin/$cmd" "$@" ;;
     *) echo "usage: ./dev.sh setup|demo|test|study|binsim|bench [ARGS...]" >&2; exit 2 ;;
 esac

@@ -30,13 +30,14 @@ def scene_counts(records, op=OperatingPoint()):
     -------
     dict
         ``scenes`` (S,) int; ``instances`` (S,) float: counted instances, BOP's targets;
-        ``correct`` (S,) float; ``hits`` ``{kind: (S, E, m)}`` for kind in vsd, mssd, mspd (E:
-        VSD's taus, else 1).
+        ``correct`` (S,) float; ``top1``, ``top1_targets`` (S,) float: correct top-1 answers and
+        the scene's objects with a counted instance; ``hits`` ``{kind: (S, E, m)}`` for kind in
+        vsd, mssd, mspd (E: VSD's taus, else 1).
     """
     scenes = sorted({r["scene"] for r in records})
     row = {s: j for j, s in enumerate(scenes)}
     n = len(scenes)
-    out = {"scenes": np.array(scenes), "instances": np.zeros(n), "correct": np.zeros(n),
+    out = {"scenes": np.array(scenes), "instances": np.zeros(n), "correct": np.zeros(n), "top1": np.zeros(n), "top1_targets": np.zeros(n),
            "hits": {k: np.zeros((n, len(BOP_THRESHOLDS["vsd"]) if k == "vsd" else 1, len(BOP_THRESHOLDS[k])))
                     for k in ("vsd", "mssd", "mspd")}}
     for rec in records:
@@ -46,6 +47,8 @@ def scene_counts(records, op=OperatingPoint()):
             continue
         out["instances"][j] += counted
         out["correct"][j] += np.rint(total_recall([rec], op) * counted)
+        out["top1"][j] += top1_recall([rec], op)
+        out["top1_targets"][j] += 1
         for kind, hits in out["hits"].items():
             hits[j] += np.rint(bop_recalls([rec], kind, op=op) * counted)
     return out
@@ -56,7 +59,7 @@ def _ratio(num, den):
         return num / den
 
 
-def interval_figures(records, op=OperatingPoint(), resamples=RESAMPLES, seed=SEED):
+def interval_figures(records, op=OperatingPoint(), resamples=RESAMPLES, seed=SEED, counts=None):
     """Total recall and AR over the records' scenes, each with its 95 % bootstrap interval.
 
     Parameters
@@ -66,6 +69,8 @@ def interval_figures(records, op=OperatingPoint(), resamples=RESAMPLES, seed=SEE
     op : OperatingPoint
     resamples : int
     seed : int
+    counts : dict, optional
+        :func:`scene_counts` of the records, when already made.
 
     Returns
     -------
@@ -73,7 +78,7 @@ def interval_figures(records, op=OperatingPoint(), resamples=RESAMPLES, seed=SEE
         ``scenes``, ``instances`` (counted), ``top1``, ``total``, ``total_ci`` [lo, hi], ``ar``,
         ``ar_ci`` [lo, hi]; NaN figures without counted instances.
     """
-    c = scene_counts(records, op)
+    c = scene_counts(records, op) if counts is None else counts
     n = len(c["scenes"])
     # (B, S) multiplicity of each scene in each resample.
     draws = np.random.default_rng(seed).integers(0, n, (resamples, n)) if n else np.zeros((resamples, 0), int)
@@ -96,3 +101,10 @@ def interval_figures(records, op=OperatingPoint(), resamples=RESAMPLES, seed=SEE
 
     return {"scenes": n, "instances": int(c["instances"].sum()), "top1": top1_recall(records, op),
             "total": float(total), "total_ci": ci(total_b), "ar": float(ar_all), "ar_ci": ci(ar_b)}
+
+
+def counts_as_data(counts):
+    """:func:`scene_counts` as plain JSON data, integers, keyed by scene: what a summary stores per scene."""
+    return {str(int(s)): {**{k: int(counts[k][j]) for k in ("instances", "correct", "top1", "top1_targets")},
+                          **{k: h[j].astype(int).tolist() for k, h in counts["hits"].items()}}
+            for j, s in enumerate(counts["scenes"])}

@@ -17,7 +17,7 @@ from binsim.errors import UsageError
 from binsim.gt_digest import combined
 
 from .. import results
-from ..bootstrap import interval_figures
+from ..bootstrap import counts_as_data, interval_figures, scene_counts
 from ..operating_point import OperatingPoint
 from ..recall import bop19_scores, top1_recall
 from ..score import object_tables, scene_records, summarize
@@ -177,7 +177,9 @@ def score_variants(data, per_variant, op=OperatingPoint(), workers=1, executor="
         ``operating_point``, ``vsd_delta_mm`` (bop_toolkit's for the dataset's name), ``dataset``,
         ``dataset_sha256``, ``ground_truth`` (the digest of the parts and the scenes scored),
         ``scenes``, [``splits``: ``{"tuning": [...], "held_out": [...]}``] and ``variants``:
-        ``{variant: {"objects": summarize(...), "bop19": ..., "intervals": ..., ["splits": ...]}}``;
+        ``{variant: {"objects": summarize(...), "bop19": ..., "intervals": ..., "per_scene": ...,
+        ["splits": ...]}}``; ``per_scene`` the counts behind the pooled figures
+        (:func:`evaluate.bootstrap.counts_as_data`), so a few re-scored scenes can be checked;
         ``bop19`` pools all objects as bop_toolkit does, ``intervals`` are 95 % bootstrap
         intervals over scenes (:func:`evaluate.bootstrap.interval_figures`).
     """
@@ -225,7 +227,9 @@ def _variant_figures(recs, op, splits, single_pose):
     if single_pose:  # the figure reported before the thesis' top-1 was: the first pose found
         for name, r in objects.items():
             r["top1_first_pose"] = top1_recall([{**x, "top1_miss": False} for x in recs if x["object"] == name], op)
-    entry = {"objects": objects, "bop19": bop19_scores(recs, op), "intervals": interval_figures(recs, op)}
+    counts = scene_counts(recs, op)
+    entry = {"objects": objects, "bop19": bop19_scores(recs, op), "intervals": interval_figures(recs, op, counts=counts),
+             "per_scene": counts_as_data(counts)}
     if splits:
         entry["splits"] = {name: interval_figures([r for r in recs if r["scene"] in set(scenes)], op)
                            for name, scenes in splits.items()}
