@@ -5,6 +5,7 @@ import hashlib
 import io
 import itertools
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -97,22 +98,39 @@ def stage_grid(stage, part):
     return {**stage["defaults"], **(stage["parts"].get(part) or {})}
 
 
+def start_params(variant, part, tuned):
+    """A variant's parameters before a stage: configured, then the tuned base estimator's values, then its own.
+
+    Parameters
+    ----------
+    variant, part : str
+    tuned : dict
+        ``{variant: {param: best value}}`` of the stages so far.
+    """
+    base = est_mod.parse_name(variant)[0]
+    return {**est_mod.estimator_params(variant, part), **tuned.get(base, {}), **tuned.get(variant, {})}
+
+
 def grid_points(start, grid):
-    """Parameter sets of a stage: ``start`` first, then every combination of ``grid`` over it.
+    """Parameter sets of a stage: its start point first, then every combination of ``grid`` over it.
 
     Parameters
     ----------
     start : dict
-        Parameters before the stage (the configured or earlier stages' best values).
+        Parameters before the stage (:func:`start_params`).
     grid : dict
-        ``{param: [values]}``, combined in file order (the last parameter varies fastest).
+        ``{param: [values]}``, combined in file order (the last parameter varies fastest). A
+        parameter with one value is fixed by the stage, so the start point takes it too: else the
+        start would differ from every other point in it (PPF's stage 1, without postprocessing,
+        was won by a start point with postprocessing).
 
     Returns
     -------
     list of dict
-        Without repeats; ``start`` keeps the hand-picked values among the candidates.
+        Without repeats; the start point (``start`` with the fixed values) keeps the hand-picked
+        values among the candidates.
     """
-    out = [start]
+    out = [{**start, **{k: v[0] for k, v in grid.items() if len(v) == 1}}]
     for combo in itertools.product(*grid.values()):
         p = {**start, **dict(zip(grid, combo))}
         if p not in out:
@@ -169,7 +187,8 @@ def run_tune(estimator, data_path, out_dir, part=None, scenes=None, grid_path=No
     Every grid point x scene is a task of :func:`evaluate.runner.run_tasks` (worker processes or
     Ray actors, a crash or timeout costs that task, each finished task appended to
     ``<out>/progress.jsonl`` at once, so a killed run resumes without losing or repeating a task).
-    A stage's start point is always among its candidates, so the best is at least as good as it.
+    A stage's start point (the earlier stages' result with the stage's fixed values,
+    :func:`grid_points`) is always among its candidates, so the best is at least as good as it.
 
     Parameters
     ----------
@@ -231,7 +250,7 @@ def run_tune(estimator, data_path, out_dir, part=None, scenes=None, grid_path=No
     # from earlier stages' best values, which are grid values checked here too).
     for stage in grid["stages"]:
         for v in stage["variants"]:
-            for params in grid_points(est_mod.estimator_params(v, part), stage_grid(stage, part)):
+            for params in grid_points(start_params(v, part, {}), stage_grid(stage, part)):
                 est_mod.make(v, **params)
 
     out_dir = Path(out_dir)
@@ -257,12 +276,11 @@ def run_tune(estimator, data_path, out_dir, part=None, scenes=None, grid_path=No
             g = stage_grid(stage, part)
             jobs, rows = {}, []
             for v in stage["variants"]:
-                start = {**est_mod.estimator_params(v, part), **tuned.get(base, {}), **tuned.get(v, {})}
-                for params in grid_points(start, g):
+                for n, params in enumerate(grid_points(start_params(v, part, tuned), g)):
                     pid = point_id(v, params)
                     jobs[pid] = {"data": str(data_path), "estimator": v, "params": {part: params}, "with_icp": False}
                     rows.append({"stage": stage["name"], "variant": v, "point": pid, "params": params,
-                                 "start": params == start})
+                                 "start": n == 0})
             tasks = [(pid, i) for pid in jobs for i in indices]
             if progress:
                 have = runner.read_progress(progress_path)
@@ -286,7 +304,7 @@ def run_tune(estimator, data_path, out_dir, part=None, scenes=None, grid_path=No
                 tuned[v] = {**tuned.get(v, {}), **{k: best[v]["params"][k] for k in g}}
             stages.append({"name": stage["name"], "rows": rows, "best": best})
 
-    final = {v: {**est_mod.estimator_params(v, part), **tuned.get(base, {}), **tuned.get(v, {})} for v in tuned}
+    final = {v: start_params(v, part, tuned) for v in tuned}
     summary = {"estimator": base, "objective": objective, "part": part, "scenes": indices, "stages": stages,
                "params": final}
     results.atomic_write_text(out_dir / "grid.csv", grid_csv(stages, objective))
@@ -316,7 +334,9 @@ def best_yaml(base, part, final, grid_path, objective, indices):
 
     ``defaults`` are the configured defaults; ``parts.<part>`` what differs from them in the
     tuned base estimator; for an estimator that refines itself, ``icp.parts.<part>`` what its
-    tuned ``+icp`` variant sets differently from the tuned base (its ``icp_param`` aside).
+    tuned ``+icp`` variant sets differently from the tuned base (its ``icp_param`` aside). The
+    header names the grid file relative to the current directory (a relative path as given), so
+    it records neither a checkout's nor a temporary absolute path.
     """
     defaults = est_mod.estimator_params(base)
     mine = final.get(base, est_mod.estimator_params(base, part))
@@ -327,7 +347,7 @@ def best_yaml(base, part, final, grid_path, objective, indices):
         doc["icp"] = {"defaults": {flag: True}, "parts": {part: {k: v for k, v in final[icp].items()
                                                                   if k != flag and mine.get(k) != v}}}
     head = (f"# bench tune {base}: the best parameters for {part} by {objective} recall on scenes "
-            f"{indices[0]}..{indices[-1]} ({len(indices)} scenes), grid {grid_path}.\n"
+            f"{indices[0]}..{indices[-1]} ({len(indices)} scenes), grid {os.path.relpath(grid_path)}.\n"
             f"# Use: bench run {base} --params best.yaml\n")
     return head + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None)
 

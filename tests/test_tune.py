@@ -3,6 +3,7 @@
 import csv
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -17,17 +18,37 @@ from evaluate import bench, runner, tune
 from evaluate.cli import main
 from evaluate.estimators import estimator_params
 
-# Two stages of FGR on the tiny scenes: 2 + 2 grid points, the second stage's start is the first's best.
+# Two stages of FGR on the tiny scenes: 2 + 2 grid points (the configured value, listed, and one
+# other: a parameter with one value would be fixed, the start included), the second stage's start is
+# the first's best.
 TINY_GRID = """
 objective: total
 stages:
   - name: correspondences
     defaults:
-      mutual_filter: [false]
+      mutual_filter: [true, false]
   - name: optimisation
     defaults:
-      iteration_number: [16]
+      iteration_number: [64, 16]
 """
+THESIS_PARTS = ("conrod", "brake_disc", "pipe", "crankshaft")
+# Lef 2019, table 4.1 (the parameters found by stage 1) and table 4.2 (stage 2, its ICP = False and
+# ICP = True columns), per part in the order of THESIS_PARTS; None where table 4.2 has "-". Table
+# 4.1's n_angle row is garbled in our copy of the text ("30 / 45 30 45"), read as one entry a part.
+TABLE_4_1 = {
+    "sampling_rate": [0.05, 0.05, 0.07, 0.04],
+    "n_angles": [30, 45, 30, 45],
+    "scene_ref_interval": [5, 5, 5, 10],
+    "cluster_translation": [5.0, 2.0, 5.0, 2.0],
+    "cluster_rotation_deg": [15.0, 45.0, 45.0, 30.0],
+    "n_poses": [45, 23, 45, 15],
+}
+TABLE_4_2 = {
+    "ppf": {"rescore": [True, False, True, True], "filter": [False, True, False, True],
+            "filter_threshold_mm": [None, 5.0, None, 10.0]},
+    "ppf+icp": {"rescore": [True, False, False, True], "filter": [False, True, True, True],
+                "filter_threshold_mm": [None, 15.0, 15.0, 10.0]},
+}
 
 
 @pytest.fixture
@@ -48,6 +69,49 @@ def test_grid_points_start_first_without_repeats():
     assert points == [start, {"a": 1, "b": 4, "c": 0}, {"a": 3, "b": 2, "c": 0}, {"a": 3, "b": 4, "c": 0}]
     assert tune.point_id("fgr", points[1]) == tune.point_id("fgr", dict(reversed(list(points[1].items()))))
     assert tune.point_id("fgr", points[1]) != tune.point_id("fgr+icp", points[1])
+
+
+def test_grid_points_start_takes_the_stages_fixed_values():
+    start = {"rescore": True, "filter": True, "a": 1}
+    points = tune.grid_points(start, {"rescore": [False], "filter": [False], "a": [2, 3]})
+    assert points == [{"rescore": False, "filter": False, "a": a} for a in (1, 2, 3)]
+
+
+def _stage_points(path, estimator, part):
+    """Per stage and variant the grid points of a tuning of ``part``, every stage won by its start."""
+    grid, tuned, out = tune.load_grid(path, estimator), {}, []
+    for stage in grid["stages"]:
+        g = tune.stage_grid(stage, part)
+        for v in stage["variants"]:
+            points = tune.grid_points(tune.start_params(v, part, tuned), g)
+            out.append((stage["name"], v, points))
+            tuned[v] = {**tuned.get(v, {}), **{k: points[0][k] for k in g}}
+    return out
+
+
+@pytest.mark.parametrize("estimator", ["ppf", "fgr"])
+def test_default_grid_comment_counts_its_points(estimator):
+    path = tune.GRID_DIR / f"{estimator}.yaml"
+    said = re.findall(r"(\d+) grid points a part", path.read_text())
+    assert len(said) == 1
+    # The count holds whichever point wins a stage: what a later stage varies is alike in all points of an earlier one.
+    for part in THESIS_PARTS:
+        assert sum(len(p) for _, _, p in _stage_points(path, estimator, part)) == int(said[0]), part
+
+
+def test_ppf_grid_holds_every_value_of_thesis_tables_4_1_and_4_2():
+    for part in THESIS_PARTS:
+        (_, _, voting), *post = _stage_points(tune.GRID_DIR / "ppf.yaml", "ppf", part)
+        for key, values in TABLE_4_1.items():
+            # n_poses is the thesis' rule, 1.5 x the part's most instances: the part's own entry
+            want = {values[THESIS_PARTS.index(part)]} if key == "n_poses" else set(values)
+            assert want <= {p[key] for p in voting}, (part, key)
+        # Stage 1 is without postprocessing, its start point included (thesis §4.1).
+        assert all(not p["rescore"] and not p["filter"] for p in voting)
+        assert [v for _, v, _ in post] == ["ppf", "ppf+icp"]
+        for _, v, points in post:
+            for key, values in TABLE_4_2[v].items():
+                assert {x for x in values if x is not None} <= {p[key] for p in points}, (part, v, key)
 
 
 def test_best_point_by_objective_then_figures_then_order_never_time():
@@ -107,6 +171,7 @@ def test_tune_writes_grid_best_and_figure_and_bench_run_uses_best(tiny_data, tmp
 
     best = yaml.safe_load((out / "best.yaml").read_text())
     assert set(best) == {"defaults", "parts"} and set(best["parts"]) == {"conrod"}
+    assert f"grid {os.path.relpath(grid)}." in (out / "best.yaml").read_text()
     assert estimator_params("fgr", "conrod", out / "best.yaml") == summary["params"]["fgr"]
     run = bench.run_benchmark(["fgr"], tiny_data, tmp_path / "run", with_icp=False, params_files=[out / "best.yaml"])
     sidecar = json.loads(next((tmp_path / "run").glob("fgr_*.json")).read_text())
@@ -180,3 +245,28 @@ def test_best_yaml_of_ppf_has_the_icp_section_and_reads_back(tmp_path):
     assert doc["parts"]["conrod"]["sampling_rate"] == 0.07
     assert estimator_params("ppf", "conrod", path) == base
     assert estimator_params("ppf+icp", "conrod", path) == icp
+
+
+def test_ppf_stage_1_start_runs_without_postprocessing(tiny_data, tmp_path):
+    path = tmp_path / "grid.yaml"
+    path.write_text("stages:\n  - name: voting\n"
+                    "    defaults: {rescore: [false], filter: [false], n_angles: [30, 45]}\n")
+    assert estimator_params("ppf", "conrod")["rescore"]  # the configured start has postprocessing
+    tune.run_tune("ppf", tiny_data, tmp_path / "tune", scenes="0:1", grid_path=path)
+    rows = _grid_rows(tmp_path / "tune")
+    assert [(r["start"], r["n_angles"]) for r in rows] == [("1", "30"), ("0", "45")]
+    assert all(r["rescore"] == r["filter"] == "false" for r in rows)
+
+
+def test_best_yaml_header_names_no_absolute_path(tmp_path, monkeypatch):
+    def header(grid_path):
+        return tune.best_yaml("fgr", "conrod", {"fgr": estimator_params("fgr", "conrod")}, grid_path, "total",
+                              list(range(15))).split("defaults:")[0]
+
+    monkeypatch.chdir(tune.GRID_DIR.parents[1])  # the default grid, run from the folder of configs/
+    assert "grid configs/tune/fgr.yaml." in header(tune.GRID_DIR / "fgr.yaml")
+    monkeypatch.chdir(tmp_path)
+    for given in (tune.GRID_DIR / "fgr.yaml", "grids/mine.yaml"):
+        text = header(given)
+        assert not re.search(r"(^|\s)/", text), text
+    assert "grid grids/mine.yaml." in text  # a relative path as given
