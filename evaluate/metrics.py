@@ -136,12 +136,12 @@ def adi(R_est, t_est, R_gt, t_gt, pts):
     return float(dist.mean())
 
 
-def re_te_sym_batch(R_est, t_est, R_gt, t_gt, syms):
+def re_te_sym_batch(R_est, t_est, R_gt, t_gt, syms, centre=None):
     """Symmetry-aware rotation and translation errors of many pose pairs at once.
 
     For each pair, the symmetry ``S`` minimising ``re(R_est, R_gt @ S_R)`` is chosen
-    (the first one on ties); ``te`` is measured against ``R_gt @ S_t + t_gt`` for
-    that same ``S``.
+    (the first one on ties); ``te`` is the distance between the model point ``centre``
+    posed by the estimate and by the ground truth under that same ``S``.
 
     Parameters
     ----------
@@ -151,26 +151,31 @@ def re_te_sym_batch(R_est, t_est, R_gt, t_gt, syms):
         Translations of the n pairs.
     syms : (S, 4, 4) float
         Symmetry transforms.
+    centre : (3,) float, optional
+        Model point at which ``te`` is measured, unit of ``t``: the model's centre
+        (:func:`surface_centroid`) makes ``te`` independent of where the mesh's origin
+        lies. Default the origin: ``te`` against ``R_gt @ S_t + t_gt`` (bop_toolkit's).
 
     Returns
     -------
     re : (n,) float
         Rotation errors [deg].
     te : (n,) float
-        Translation errors, in the unit of ``t``.
+        ``||(R_est c + t_est) - (R_gt (S_R c + S_t) + t_gt)||``, unit of ``t``.
     """
     R_est, t_est, R_gt, t_gt = _pairs(R_est, t_est, R_gt, t_gt)
     syms = _checks.symmetries(syms)
+    c = np.zeros(3) if centre is None else _checks.translations(centre, "centre")
     # trace(R_est (R_gt S)^T) = <R_gt^T R_est, S>_F: one (n, 9) x (9, S) product for all pairs.
     rel = (np.swapaxes(R_gt, 1, 2) @ R_est).reshape(-1, 9)
     traces = rel @ syms[:, :3, :3].reshape(-1, 9).T
     best = np.argmax(traces, axis=1)
     rows = np.arange(len(best))
-    t_gt_sym = np.einsum("nij,nj->ni", R_gt, syms[best, :3, 3]) + t_gt
-    return _deg_from_trace(traces[rows, best]), np.linalg.norm(t_est - t_gt_sym, axis=1)
+    c_gt = np.einsum("nij,nj->ni", R_gt, syms[best, :3, :3] @ c + syms[best, :3, 3]) + t_gt
+    return _deg_from_trace(traces[rows, best]), np.linalg.norm(R_est @ c + t_est - c_gt, axis=1)
 
 
-def re_te_sym(R_est, t_est, R_gt, t_gt, syms):
+def re_te_sym(R_est, t_est, R_gt, t_gt, syms, centre=None):
     """Symmetry-aware rotation and translation error of one pose pair (the thesis' pair).
 
     Parameters
@@ -181,17 +186,55 @@ def re_te_sym(R_est, t_est, R_gt, t_gt, syms):
         Translations.
     syms : (S, 4, 4) float
         Symmetry transforms.
+    centre : (3,) float, optional
+        Model point at which ``te`` is measured (:func:`re_te_sym_batch`); default the origin.
 
     Returns
     -------
     (float, float)
         ``re`` [deg] for the symmetry S minimising ``re(R_est, R_gt @ S_R)``, and ``te``
-        against ``R_gt @ S_t + t_gt`` for that S (unit of ``t``).
+        between ``centre`` posed by the estimate and by ``R_gt S`` (unit of ``t``).
     """
     R_est, t_est = _pose(R_est, t_est, "est")
     R_gt, t_gt = _pose(R_gt, t_gt, "gt")
-    r, t = re_te_sym_batch(R_est[None], t_est[None], R_gt[None], t_gt[None], syms)
+    r, t = re_te_sym_batch(R_est[None], t_est[None], R_gt[None], t_gt[None], syms, centre)
     return float(r[0]), float(t[0])
+
+
+def surface_centroid(vertices, faces):
+    """The model's centre: the area-weighted centroid of its surface (triangle centroids weighted by area).
+
+    A point of the model that every frame agrees on, so that errors measured at it (``te``)
+    and tests about it (the MSSD and VSD pre-checks) do not depend on where the mesh's
+    origin lies: it moves with the mesh under any rigid transform (to rounding), and every
+    isometry that maps the surface onto itself (a symmetry) fixes it, the surface's area
+    measure being invariant. Unlike the vertices' mean it does not depend on the
+    tessellation, and unlike the centre of mass it needs no closed surface (open shells,
+    soups of bodies). It is a convex combination of the vertices, and under each symmetry S
+    the displacement ``p -> (R_est p + t_est) - (R_gt (S_R p + S_t) + t_gt)`` is affine in
+    ``p``, so its norm at the centre is at most its maximum over the vertices: MSSD is at
+    least the distance between the two posed centres, less how far a declared symmetry
+    moves the centre (0 for an exact one), and "posed centres a diameter apart" hides no
+    MSSD below half a diameter.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float
+        Mesh vertices, any unit.
+    faces : (F, 3) int
+        Triangles, indices into ``vertices``.
+
+    Returns
+    -------
+    (3,) float
+        The centre, unit of ``vertices``.
+    """
+    vertices = _checks.points(vertices, "vertices")
+    tri = vertices[np.asarray(faces, dtype=np.int64)]
+    area = _norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]))
+    if not area.sum() > 0:
+        raise ValueError("faces must span a surface of positive area")
+    return area @ tri.mean(axis=1) / area.sum()
 
 
 def hull_points(pts):

@@ -40,7 +40,7 @@ def _take(matrix, rows, cols, fill=np.nan):
 
 
 def evaluate_scene(R_est, t_est, scores, R_gt, t_gt, visib_fract, pts, syms, diameter, *,
-                   object_name=None, cost_cap=None, mssd_max=None, vertices=None):
+                   object_name=None, cost_cap=None, mssd_max=None, vertices=None, centre=None):
     """Score the hypotheses of one object in one scene against its ground-truth instances.
 
     Parameters
@@ -81,6 +81,10 @@ def evaluate_scene(R_est, t_est, scores, R_gt, t_gt, visib_fract, pts, syms, dia
         those of ``models_eval`` (its convex-hull vertices suffice,
         :func:`evaluate.metrics.hull_points`); default ``pts``. The thesis cost and the
         errors stay on ``pts``.
+    centre : (3,) float, optional
+        The model's centre [mm] (:func:`evaluate.metrics.surface_centroid`): ``te`` is
+        measured there and MSSD's pre-check is about it, so that neither depends on
+        where the mesh's origin lies. Default the origin (bop_toolkit's).
 
     Returns
     -------
@@ -89,8 +93,9 @@ def evaluate_scene(R_est, t_est, scores, R_gt, t_gt, visib_fract, pts, syms, dia
 
         - ``object``, ``diameter``, ``cost_cap``, ``mssd_max``, ``scores`` (h,),
           ``visib_fract`` (k,)
-        - ``cost``, ``te``, ``re``, ``mssd``: per pair (te, re: symmetry-aware pair; mssd
-          inf, as bop_toolkit, where the two origins are a diameter or more apart)
+        - ``cost``, ``te``, ``re``, ``mssd``: per pair (te, re: symmetry-aware pair, te at
+          ``centre``; mssd inf, as bop_toolkit, where the two posed centres are a diameter
+          or more apart)
         - ``inst_hyp`` (k,): hypothesis assigned to each instance (Hungarian on the
           capped cost); ``inst_cost``, ``inst_te``, ``inst_re``, ``inst_mssd`` (k,)
           for that pair, NaN if unassigned
@@ -113,16 +118,20 @@ def evaluate_scene(R_est, t_est, scores, R_gt, t_gt, visib_fract, pts, syms, dia
     mssd_max = 0.5 * diameter if mssd_max is None else _checks.positive(mssd_max, "mssd_max")
     pts = _checks.points(pts)
     syms = _checks.symmetries(syms)
+    centre = np.zeros(3) if centre is None else _checks.translations(centre, "centre")
 
     cost = cost_matrix(R_est, t_est, R_gt, t_gt, pts, cap=cost_cap)
     # Every (hypothesis, instance) pair, hypothesis-major.
     pair = (np.repeat(R_est, k, axis=0), np.repeat(t_est, k, axis=0),
             np.tile(R_gt, (h, 1, 1)), np.tile(t_gt, (h, 1)))
-    re, te = (a.reshape(h, k) for a in re_te_sym_batch(*pair, syms))
+    re, te = (a.reshape(h, k) for a in re_te_sym_batch(*pair, syms, centre))
     mssd = mssd_batch(*pair, pts if vertices is None else _checks.points(vertices, "vertices"), syms,
                       max_error=mssd_max).reshape(h, k)
-    # bop_toolkit's eval_calc_errors skips pairs whose bounding spheres (about the origins) do not overlap.
-    mssd[np.linalg.norm(pair[1] - pair[3], axis=1).reshape(h, k) >= diameter] = np.inf
+    # bop_toolkit's eval_calc_errors skips pairs whose bounding spheres do not overlap (about the
+    # origins there). About the centre this hides no MSSD below 0.5 d: MSSD is at least the centres'
+    # distance, less how far a symmetry moves the centre (metrics.surface_centroid).
+    gap = (pair[0] @ centre + pair[1]) - (pair[2] @ centre + pair[3])
+    mssd[np.linalg.norm(gap, axis=1).reshape(h, k) >= diameter] = np.inf
 
     hyp_inst = match_hungarian(cost, cap=cost_cap)
     inst_hyp = _inverse(hyp_inst, k)
@@ -150,7 +159,9 @@ def _targets(records, kind, min_visib, matching):
 
     ``kind="total"``: one target per counted instance, scored by its assigned
     hypothesis. ``kind="top1"``: one target per scene with a counted instance, scored
-    by the best-scored hypothesis against its cheapest instance, which must count.
+    by the best-scored hypothesis against its cheapest instance, which must count; a
+    record with ``top1_miss`` true is a miss (a single-pose estimator's first call in the
+    scene returned no pose: its best-scored hypothesis is a later pick).
     """
     if kind not in ("top1", "total"):
         raise ValueError(f"kind must be 'top1' or 'total'; got {kind!r}")
@@ -165,7 +176,7 @@ def _targets(records, kind, min_visib, matching):
         elif not counted.any():
             continue
         else:
-            best = int(np.argmax(rec["scores"])) if len(rec["scores"]) else -1
+            best = int(np.argmax(rec["scores"])) if len(rec["scores"]) and not rec.get("top1_miss") else -1
             k = int(rec["hyp_cheapest"][best]) if best >= 0 else -1
             hit = k >= 0 and counted[k]
             hyp, inst = np.array([best if hit else -1]), np.array([k if hit else -1])
@@ -184,8 +195,9 @@ def _rate(correct):
 def top1_recall(records, op=OperatingPoint()):
     """Fraction of scenes whose best-scored hypothesis is correct for its cheapest instance.
 
-    Scenes without a counted instance are left out; a scene without hypotheses, or
-    whose top hypothesis' cheapest instance does not count, is a miss.
+    Scenes without a counted instance are left out; a scene without hypotheses, whose
+    top hypothesis' cheapest instance does not count, or whose record has ``top1_miss``
+    true (the first call of a single-pose estimator returned no pose), is a miss.
 
     Parameters
     ----------

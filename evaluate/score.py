@@ -6,7 +6,7 @@ from binsim.objects import scale_symmetries
 from binsim.units import MM
 
 from ._checks import rigid_ok
-from .metrics import hull_points, mspd_batch
+from .metrics import hull_points, mspd_batch, surface_centroid
 from .recall import (BOP_MSPD_WIDTH, BOP_THRESHOLDS, bop19_scores, bop_top, error_histograms, evaluate_scene,
                      group_by_object, recall_curves, precision, top1_recall, total_recall)
 from .operating_point import OperatingPoint
@@ -26,7 +26,9 @@ def object_tables(objects, op=OperatingPoint()):
     ``models_eval`` holds, bop_toolkit's MSSD and MSPD points) and ``hull`` their convex-hull
     vertices (MSSD's maximum is reached there); ``renderer``: a
     :class:`evaluate.vsd.DepthRenderer` of the mesh; ``syms``: symmetry transforms;
-    ``diameter``.
+    ``diameter``; ``centre`` (3,): the model's centre (:func:`evaluate.metrics.surface_centroid`),
+    where te is measured and about which the MSSD and VSD pre-checks are, and ``radius``: the
+    largest distance from it to a vertex (VSD's bounding sphere).
 
     Parameters
     ----------
@@ -38,11 +40,13 @@ def object_tables(objects, op=OperatingPoint()):
     out = {}
     for name, o in objects.items():
         vertices = np.asarray(o.mesh_vertices, dtype=np.float64) * MM
+        hull, centre = hull_points(vertices), surface_centroid(vertices, o.mesh_faces)
         out[name] = {"pts": o.model_points[::max(1, len(o.model_points) // SCORE_POINTS)].astype(np.float64) * MM,
-                     "vertices": vertices, "hull": hull_points(vertices),
+                     "vertices": vertices, "hull": hull,
                      "renderer": DepthRenderer(vertices, o.mesh_faces),
                      "syms": symmetry_transforms(scale_symmetries(o.symmetries, MM), op.max_sym_disc_step),
-                     "diameter": o.diameter * MM}
+                     "diameter": o.diameter * MM, "centre": centre,
+                     "radius": float(np.linalg.norm(hull - centre, axis=1).max())}
     return out
 
 
@@ -88,7 +92,7 @@ def bop_errors(R_est, t_est, scores, R_gt, t_gt, visib_fract, tab, K, dist_test,
         ``bop_top`` (n,): the hypotheses scored (:func:`evaluate.recall.bop_top`); ``mspd``
         (n, k) px, inf at or above ``mspd_max`` (BOP's largest threshold at this image
         width); ``im_width``; ``vsd`` (n, k, T) for the taus of :data:`evaluate.vsd.VSD_TAUS`,
-        with delta ``vsd_delta``.
+        with delta ``vsd_delta``, bounding spheres about the object's centre.
     """
     top = bop_top(scores, visib_fract, min_visib)
     n, k = len(top), len(R_gt)
@@ -99,7 +103,7 @@ def bop_errors(R_est, t_est, scores, R_gt, t_gt, visib_fract, tab, K, dist_test,
     return {"bop_top": top, "im_width": width, "mspd_max": mspd_max,
             "mspd": mspd_batch(*pair, K, tab["vertices"], tab["syms"], max_error=mspd_max).reshape(n, k),
             "vsd": vsd_errors(dist_test, K, tab["renderer"], R_est[top], t_est[top], R_gt, t_gt,
-                              tab["diameter"], vsd_delta)}
+                              tab["diameter"], vsd_delta, centre=tab["centre"], radius=tab["radius"])}
 
 
 def scene_records(scene, hypotheses, tables, op=OperatingPoint(), vsd_delta=VSD_DELTA):
@@ -121,8 +125,9 @@ def scene_records(scene, hypotheses, tables, op=OperatingPoint(), vsd_delta=VSD_
     -------
     list of dict
         :func:`evaluate.recall.evaluate_scene` records of the valid hypotheses
-        (:func:`valid_hypotheses`, MSSD over the mesh vertices) with :func:`bop_errors`,
-        each with ``invalid``: the object's hypotheses set aside.
+        (:func:`valid_hypotheses`, MSSD over the mesh vertices, te and the pre-checks at the
+        object's centre) with :func:`bop_errors`, each with ``invalid``: the object's
+        hypotheses set aside.
     """
     names = sorted(set(scene.gt_object) | {h[0] for h in hypotheses})
     valid = valid_hypotheses(hypotheses)
@@ -137,7 +142,8 @@ def scene_records(scene, hypotheses, tables, op=OperatingPoint(), vsd_delta=VSD_
         scores = np.array([h[2] for h in est], dtype=np.float64)
         pose = (T_est[:, :3, :3], T_est[:, :3, 3] * MM, scores, T_gt[:, :3, :3], T_gt[:, :3, 3] * MM,
                 scene.visib_fract[gt])
-        rec = evaluate_scene(*pose, tab["pts"], tab["syms"], tab["diameter"], object_name=name, vertices=tab["hull"])
+        rec = evaluate_scene(*pose, tab["pts"], tab["syms"], tab["diameter"], object_name=name, vertices=tab["hull"],
+                             centre=tab["centre"])
         rec.update(bop_errors(*pose, tab, scene.K, dist_test, op.min_visib, vsd_delta))
         rec["scene"] = scene.index
         rec["invalid"] = sum(1 for h, ok in zip(hypotheses, valid) if h[0] == name and not ok)

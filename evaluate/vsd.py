@@ -5,7 +5,8 @@ centre along the pixel's ray, not Z-depth; 0 where there is no surface), in any 
 unit. :class:`DepthRenderer` ray-casts an object's Z-depth at a pose in a window of
 the image, in binsim's pixel convention (pixel ``(u, v)`` is the ray through image
 point ``(u, v)``, OpenCV's), which the test depth of a binsim scene follows too.
-:func:`vsd_errors` scores the pose pairs of one object in one image.
+:func:`vsd_errors` scores the pose pairs of one object in one image, rendering them
+in bop_toolkit's pixel convention by default (:data:`BOP_RENDER_SHIFT`).
 """
 
 import numpy as np
@@ -20,7 +21,11 @@ from .metrics import hull_points
 
 # BOP 2019: misalignment tolerances tau, as fractions of the object diameter.
 VSD_TAUS = tuple(np.arange(0.05, 0.51, 0.05))
-
+# Pixels added to the principal point (cx and cy) when VSD renders a pose: bop_toolkit's OpenGL
+# renderer maps image point K X to window coordinates, whose pixel (u, v) is sampled at its
+# centre (u + 0.5, v + 0.5), so its renders lie half a pixel up and to the left of binsim's ray
+# cast through (u, v); a principal point moved by -0.5 px reproduces them (docs/evaluate.md).
+BOP_RENDER_SHIFT = -0.5
 
 
 def distance_image(depth, K, window=None):
@@ -102,7 +107,7 @@ def vsd(dist_test, dist_est, dist_gt, delta, taus, diameter):
 
 
 def sphere_projections_overlap(t_a, t_b, radius):
-    """Whether the image discs of two spheres overlap, as bop_toolkit approximates it.
+    """Whether the image discs of two spheres overlap, as bop_toolkit approximates it (radius / z).
 
     Parameters
     ----------
@@ -177,12 +182,15 @@ def _paste(image, window, into):
     return out
 
 
-def vsd_errors(dist_test, K, renderer, R_est, t_est, R_gt, t_gt, diameter, delta=VSD_DELTA, taus=VSD_TAUS):
+def vsd_errors(dist_test, K, renderer, R_est, t_est, R_gt, t_gt, diameter, delta=VSD_DELTA, taus=VSD_TAUS, *,
+               centre=None, radius=None, render_shift=BOP_RENDER_SHIFT):
     """VSD of every estimate against every ground-truth pose of one object in one image.
 
     Each pose is rendered once, in its own window; a pair is compared in the union of its
     two windows (outside it both renders are empty). As bop_toolkit, a pair whose bounding
-    spheres' projections do not overlap has VSD 1 without rendering.
+    spheres' projections do not overlap has VSD 1 without rendering. The renders follow
+    bop_toolkit's pixel convention by default (``render_shift``) and become distance images
+    through the unshifted ``K``, as bop_toolkit's ``depth_im_to_dist_im_fast`` does.
 
     Parameters
     ----------
@@ -202,6 +210,16 @@ def vsd_errors(dist_test, K, renderer, R_est, t_est, R_gt, t_gt, diameter, delta
         Visibility tolerance, unit of ``t`` (default ``binsim.bop_write.VSD_DELTA``, 15 mm).
     taus : (T,) float
         Misalignment tolerances, fractions of the diameter (default :data:`VSD_TAUS`).
+    centre : (3,) float, optional
+        Centre of the bounding sphere in the model frame, unit of ``t``: the model's centre
+        (:func:`evaluate.metrics.surface_centroid`) makes the test independent of where the
+        mesh's origin lies. Default the origin (bop_toolkit's).
+    radius : float, optional
+        Radius of the bounding sphere, unit of ``t``: the largest distance from ``centre`` to
+        a vertex holds the whole mesh. Default 0.5 * ``diameter`` (bop_toolkit's).
+    render_shift : float
+        Pixels added to K's cx and cy for the renders: :data:`BOP_RENDER_SHIFT` (-0.5,
+        bop_toolkit's renderer) by default, 0 for binsim's convention (the test depth's).
 
     Returns
     -------
@@ -211,16 +229,19 @@ def vsd_errors(dist_test, K, renderer, R_est, t_est, R_gt, t_gt, diameter, delta
     height, width = dist_test.shape
     n, k = len(R_est), len(R_gt)
     out = np.ones((n, k, len(taus)))
-    overlap = sphere_projections_overlap(np.repeat(t_est, k, axis=0), np.tile(t_gt, (n, 1)),
-                                         0.5 * diameter).reshape(n, k)
+    c = np.zeros(3) if centre is None else _checks.translations(centre, "centre")
+    overlap = sphere_projections_overlap(np.repeat(R_est @ c + t_est, k, axis=0), np.tile(R_gt @ c + t_gt, (n, 1)),
+                                         0.5 * diameter if radius is None else radius).reshape(n, k)
+    K_render = np.array(K, dtype=np.float64)
+    K_render[:2, 2] += render_shift
     renders = {}
 
     def rendered(key, R, t):
         """(window, distance image) of a pose, rendered once; window None when off-image."""
         if key not in renders:
-            win = renderer.window(R, t, K, width, height)
-            renders[key] = (win, None if win is None else
-                            distance_image(renderer.render(R, t, K, width, height, win).astype(np.float64), K, win))
+            win = renderer.window(R, t, K_render, width, height)
+            renders[key] = (win, None if win is None else distance_image(
+                renderer.render(R, t, K_render, width, height, win).astype(np.float64), K, win))
         return renders[key]
 
     for i, j in zip(*np.nonzero(overlap)):

@@ -10,13 +10,15 @@ per mesh), so ``objects`` pays for it and ``generate`` reuses it.
 import numpy as np
 import pytest
 import trimesh
+from scipy.spatial.transform import Rotation
 
 from binsim import dataset
 from binsim.cli import main as binsim_main
 from binsim.objects import load_object
 from binsim.paths import CAD_DIR
-from conftest import TINY_CAMERA
-from evaluate import metrics
+from conftest import TINY_CAMERA, stored
+from evaluate import metrics, recall, score
+from evaluate.operating_point import OperatingPoint
 from evaluate.symmetry import symmetry_transforms
 
 
@@ -134,13 +136,30 @@ def test_objects_then_generate_never_abort_nor_write_a_silently_empty_dataset(na
     assert all(visible) or "no part is at least 10% visible" in caplog.text  # never silently empty
 
 
-def test_an_off_centre_origin_lands_in_the_bin(corpus):
+def test_an_off_centre_origin_lands_in_the_bin_and_scores_by_its_geometry(corpus):
     # Spawned by its geometry, not its origin 0.77 m away: every part stays in the bin.
     from binsim.generate import make_scene, prepare
 
     setup = prepare([str(corpus["off-origin"])], sets=TINY_CAMERA + ["count=[6, 6]"], units="mm")
     scene, _ = make_scene(setup, 0)
     assert scene.attrs["n_dropped"] == 0 and len(scene.gt_object) == 6
+    # Scored as a scene: each instance's estimate is turned 3 degrees about the part's centre and moved
+    # 10 mm. At the origin, 0.77 m away, the turn alone moves it 40 mm (te was 40-50 mm there: wrong at the
+    # 40 mm operating point); te is measured at the centre, and MSSD and VSD are computed.
+    (obj,) = (stored(m) for m in setup.models)
+    tables = score.object_tables({obj.name: obj})
+    centre = tables[obj.name]["centre"] / 1000
+    assert np.linalg.norm(centre) > 0.75
+    hyps = []
+    for T in scene.gt_T_camera_object:
+        D = Rotation.from_rotvec(np.radians(3.0) * np.array([0.0, 0.6, 0.8])).as_matrix()
+        E, pivot = T.copy(), T[:3, :3] @ centre + T[:3, 3]
+        E[:3, :3], E[:3, 3] = D @ T[:3, :3], D @ (T[:3, 3] - pivot) + pivot + [0.0, 0.01, 0.0]
+        hyps.append((obj.name, E, 1.0))
+    (rec,) = score.scene_records(scene, hyps, tables)
+    np.testing.assert_allclose(rec["inst_te"], 10.0, atol=1e-6)
+    assert np.allclose(rec["inst_re"], 3.0) and recall.total_recall([rec], OperatingPoint(min_visib=0.0)) == 1.0
+    assert np.isfinite(rec["inst_mssd"]).all() and (rec["vsd"].min(axis=(1, 2)) < 1.0).all()  # rendered
 
 
 def test_generate_shows_what_objects_notes(corpus, tmp_path, caplog):
@@ -173,6 +192,16 @@ def test_a_symmetric_part_with_its_origin_100_mm_off_scores_zero_for_a_symmetric
         assert metrics.mssd(R_est, t_est, R_gt, t_gt, pts, syms) < 1e-9
     # Scored about the mesh origin instead (the offset dropped), the half turn would be 200 mm off.
     assert np.isclose(np.linalg.norm(half_turn[:3, 3]), 0.2, atol=1e-4)
+    # Through a scene's scoring: the half turn's origin is 200 mm (2.5 diameters) from the ground truth's, so
+    # MSSD's pre-check about the origins (bop_toolkit's) skips it; about the ring's centre it stays exact.
+    poses = np.stack([R_gt @ S[:3, :3] for S in (half_turn, flipped)]), np.stack([R_gt @ S[:3, 3] + t_gt
+                                                                                  for S in (half_turn, flipped)])
+    centre = metrics.surface_centroid(m.mesh.vertices, m.mesh.faces)
+    assert np.allclose(centre, [0.1, 0.0, 0.0], atol=1e-6)
+    args = (*poses, [0.9, 0.8], R_gt[None], t_gt[None], [1.0], pts, syms, m.diameter)
+    rec = recall.evaluate_scene(*args, centre=centre)
+    assert rec["mssd"].max() < 1e-9 and rec["te"].max() < 1e-9
+    assert np.isinf(recall.evaluate_scene(*args)["mssd"][0, 0])
 
 
 @pytest.mark.parametrize("part, outcome, code", [

@@ -378,8 +378,8 @@ def test_bop19_scores_equal_bop_toolkits_on_the_reference_export(tmp_path):
     ours, theirs = summary["variants"]["ref"]["bop19"], stored["scores"]
     assert ours["ar_mssd"] == pytest.approx(theirs["bop19_average_recall_mssd"], abs=1e-6)
     assert ours["ar_mspd"] == pytest.approx(theirs["bop19_average_recall_mspd"], abs=1e-6)
-    # bop_toolkit's renderer draws about half a pixel up and to the left of binsim's pixel convention.
-    assert ours["ar_vsd"] == pytest.approx(theirs["bop19_average_recall_vsd"], abs=0.01)
+    # VSD renders in bop_toolkit's pixel convention (evaluate.vsd.BOP_RENDER_SHIFT); in binsim's, 0.646.
+    assert ours["ar_vsd"] == pytest.approx(theirs["bop19_average_recall_vsd"], abs=1e-6)
     assert 0.2 < ours["ar_mssd"] < 0.95 and 0.2 < ours["ar_vsd"] < 0.95  # the hypotheses span the thresholds
     # The .h5 scores as its export does.
     assert bench.score_results(h5, {"ref": csv})["variants"]["ref"]["bop19"] == ours

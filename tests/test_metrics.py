@@ -164,6 +164,47 @@ def test_agrees_with_bop_toolkit_definitions(rng, case):
     np.testing.assert_allclose(np.c_[re_b, te_b], ref, rtol=1e-9)
 
 
+@pytest.mark.parametrize("case", SYMMETRY_CASES)
+def test_te_at_a_centre_is_bops_te_in_the_frame_whose_origin_is_there(rng, case):
+    # Model frame moved to c: p' = p - c, so T' = T F with F = (I, c) and S' = F^-1 S F.
+    syms = symmetry_transforms(SYMMETRY_CASES[case], 0.05)
+    c = np.array([30.0, -12.0, 55.0])
+    moved = syms.copy()
+    moved[:, :3, 3] = syms[:, :3, :3] @ c + syms[:, :3, 3] - c
+    R_est, t_est, R_gt, t_gt = random_pairs(rng, syms, 12)
+    re_c, te_c = metrics.re_te_sym_batch(R_est, t_est, R_gt, t_gt, syms, centre=c)
+    ref = [bop.re_te_sym(Re, Re @ c + ts, Rg, Rg @ c + tg, to_bop(moved))
+           for Re, ts, Rg, tg in zip(R_est, t_est, R_gt, t_gt)]
+    np.testing.assert_allclose(np.c_[re_c, te_c], ref, rtol=1e-9, atol=1e-9)
+    np.testing.assert_array_equal(re_c, metrics.re_te_sym_batch(R_est, t_est, R_gt, t_gt, syms)[0])  # same pairs
+    one = metrics.re_te_sym(R_est[0], t_est[0], R_gt[0], t_gt[0], syms, c)
+    assert one == pytest.approx((re_c[0], te_c[0]), rel=1e-9)
+    # The default is the origin: bop_toolkit's te, bit for bit.
+    np.testing.assert_array_equal(metrics.re_te_sym_batch(R_est, t_est, R_gt, t_gt, syms, centre=np.zeros(3))[1],
+                                  metrics.re_te_sym_batch(R_est, t_est, R_gt, t_gt, syms)[1])
+
+
+def test_surface_centroid_follows_the_surface_not_the_frame_nor_the_tessellation():
+    import trimesh
+
+    box = trimesh.creation.box([40.0, 30.0, 20.0])
+    box.apply_translation([100.0, -50.0, 7.0])
+    np.testing.assert_allclose(metrics.surface_centroid(box.vertices, box.faces), [100.0, -50.0, 7.0], atol=1e-12)
+    # One face split into many triangles: the vertices' mean moves, the centroid does not.
+    fine = box.subdivide(face_index=[0, 1]).subdivide(face_index=[0, 1])
+    assert np.linalg.norm(fine.vertices.mean(axis=0) - [100.0, -50.0, 7.0]) > 1.0
+    np.testing.assert_allclose(metrics.surface_centroid(fine.vertices, fine.faces), [100.0, -50.0, 7.0], atol=1e-12)
+    # Covariant under a rigid transform; an open shell (no volume) has one too, on its axis.
+    R, t = rot([1, -2, 0.5], 77), np.array([1000.0, 20.0, -300.0])
+    np.testing.assert_allclose(metrics.surface_centroid(fine.vertices @ R.T + t, fine.faces),
+                               R @ [100.0, -50.0, 7.0] + t, atol=1e-9)
+    tube = trimesh.creation.cylinder(radius=20, height=60, sections=48)
+    tube = trimesh.Trimesh(tube.vertices + [5.0, 0.0, 30.0], tube.faces[np.abs(tube.face_normals[:, 2]) < 0.5])
+    np.testing.assert_allclose(metrics.surface_centroid(tube.vertices, tube.faces), [5.0, 0.0, 30.0], atol=1e-12)
+    with pytest.raises(ValueError, match="positive area"):
+        metrics.surface_centroid(np.zeros((3, 3)), [[0, 1, 2]])
+
+
 def test_mssd_batch_max_error_only_hides_values_at_or_above_it(rng):
     syms = symmetry_transforms(SYMMETRY_CASES["continuous+flip"], 0.05)
     pts = cylinder(rng)

@@ -73,6 +73,19 @@ def test_hungarian_beats_greedy_and_both_are_reported(two_cubes):
     assert recall.precision([rec], OperatingPoint(tau_trans=13.0)) == 0.5
 
 
+def test_a_first_call_without_a_pose_is_a_top1_miss(two_cubes):
+    # The record's flag (from the results sidecar): the scene's first call of a single-pose estimator
+    # returned nothing, so its best-scored hypothesis is a later pick, however right it is.
+    missed = {**two_cubes, "top1_miss": True}
+    assert recall.top1_recall([two_cubes]) == 1.0 and recall.top1_recall([{**two_cubes, "top1_miss": False}]) == 1.0
+    assert recall.top1_recall([missed]) == 0.0 and recall.top1_recall([missed, two_cubes]) == 0.5
+    assert recall.recall_curves([missed], kind="top1")["recall_vs_trans"].max() == 0.0
+    assert recall.error_histograms([missed], kind="top1")["te"].size == 0
+    assert recall.total_recall([missed]) == recall.total_recall([two_cubes])  # only top-1 changes
+    # A scene without a counted instance stays out, flagged or not.
+    assert np.isnan(recall.top1_recall([{**missed, "visib_fract": np.array([0.05, 0.05])}]))
+
+
 @pytest.fixture
 def pipes():
     """A pipe (continuous + flip symmetry) in three instances; visib 0.8, 0.05, 0.5.

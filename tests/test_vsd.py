@@ -86,3 +86,47 @@ def test_vsd_errors_of_exact_shifted_and_distant_poses(box):
     np.testing.assert_allclose(errors[1, 0, :2], [1.0, 1.0])
     assert 0.0 < errors[1, 0, 2] < 0.15
     np.testing.assert_allclose(errors[2, 0], 1.0)  # spheres apart: not rendered
+
+
+def test_vsd_errors_render_half_a_pixel_up_and_left_as_bop_toolkit(box):
+    # bop_toolkit's pixel (u, v) shows the image point (u + 0.5, v + 0.5): binsim's ray cast with the principal
+    # point moved by -0.5 px; its renders become distance images through the camera's own K.
+    renderer = vsd.DepthRenderer(box.vertices, box.faces)
+    R = np.stack([np.eye(3), Rotation.from_rotvec([0.0, 0.1, 0.05]).as_matrix()])
+    t = np.array([[0.0, 0.0, 600.0], [4.0, -3.0, 608.0]])
+    T = np.eye(4)
+    T[:3, 3] = t[0]
+    test = vsd.distance_image(render(Camera(K, W, H, np.eye(4)), [box], T[None], normals=False).depth.astype(float), K)
+    shifted = K.copy()
+    shifted[:2, 2] -= 0.5
+
+    def dist(R, t, K_render):
+        return vsd.distance_image(renderer.render(R, t, K_render, W, H, (0, 0, W, H)).astype(float), K)
+
+    for shift, K_render in ((vsd.BOP_RENDER_SHIFT, shifted), (0.0, K)):
+        got = vsd.vsd_errors(test, K, renderer, R[1:], t[1:], R[:1], t[:1], 54.0, 15.0, TAUS, render_shift=shift)
+        by_hand = vsd.vsd(test, dist(R[1], t[1], K_render), dist(R[0], t[0], K_render), 15.0, TAUS, 54.0)
+        np.testing.assert_array_equal(got[0, 0], by_hand)
+    assert not np.array_equal(dist(R[0], t[0], shifted) > 0, dist(R[0], t[0], K) > 0)
+
+
+def test_the_bounding_sphere_test_is_about_the_centre(box):
+    # A box whose mesh origin lies 500 mm from it, and an estimate turned 180 degrees about the box's own axis:
+    # the same surface, but the two origins are 1 m apart, so bop_toolkit's test about the origins (radius half
+    # a diameter) skips it as VSD 1; about the centre, with the radius that holds the mesh, it is rendered.
+    far = box.copy()
+    far.apply_translation([500.0, 0.0, 0.0])
+    renderer = vsd.DepthRenderer(far.vertices, far.faces)
+    centre, d = np.array([500.0, 0.0, 0.0]), 54.0
+    radius = np.linalg.norm(far.vertices - centre, axis=1).max()
+    R_gt, t_gt = np.eye(3)[None], np.array([[-500.0, 0.0, 600.0]])
+    turn = np.diag([-1.0, -1.0, 1.0])
+    R_est, t_est = turn[None], (centre + t_gt[0] - turn @ centre)[None]
+    T = np.eye(4)
+    T[:3, 3] = t_gt[0]
+    test = vsd.distance_image(render(Camera(K, W, H, np.eye(4)), [far], T[None], normals=False).depth.astype(float), K)
+    about_origin = vsd.vsd_errors(test, K, renderer, R_est, t_est, R_gt, t_gt, d, 15.0, TAUS)
+    about_centre = vsd.vsd_errors(test, K, renderer, R_est, t_est, R_gt, t_gt, d, 15.0, TAUS, centre=centre,
+                                  radius=radius)
+    np.testing.assert_array_equal(about_origin, 1.0)
+    assert about_centre.max() < 0.05
