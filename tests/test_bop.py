@@ -208,8 +208,11 @@ def _table(capsys, argv):
     """Rows of ``bench score``'s table: {part: (top-1, total)}."""
     capsys.readouterr()
     assert bench_main(argv) == 0
-    rows = [r.split("|") for r in capsys.readouterr().out.splitlines() if r.startswith("| ") and "---" not in r]
-    return {r[2].strip(): (float(r[3]), float(r[4]), float(r[5])) for r in rows[1:]}
+    lines = capsys.readouterr().out.splitlines()
+    start = next(i for i, r in enumerate(lines) if r.startswith("| estimator | part |"))
+    end = next(i for i in range(start, len(lines)) if not lines[i].startswith("|"))  # the per-part table only
+    rows = [r.split("|") for r in lines[start + 2:end]]
+    return {r[2].strip(): (float(r[3]), float(r[4]), float(r[5])) for r in rows}
 
 
 def test_bench_runs_on_a_bop_dataset_and_scores_it_like_the_h5(exported, tmp_path, capsys):

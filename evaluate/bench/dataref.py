@@ -51,8 +51,9 @@ class DatasetRef:
             ids, images = results.dataset_ids(data)
             # A BOP reader knows its root and split; a .h5 file is one split named test.
             name, split = (data.root.name, data.split) if isinstance(data, BopDataset) else (Path(path).stem, "test")
+            digests = ground_truth_digests(data)  # reads every scene first: a damaged one is named as such
             return cls(Path(path), name, split.replace("_", "-"), data.sha256(), ids, images, dict(data.objects),
-                       ground_truth_digests(data))
+                       digests)
 
     def __len__(self):
         return len(self.image_ids)
