@@ -28,7 +28,6 @@ import numpy as np
 import yaml
 
 from . import __version__
-from .bop_read import BopDataset
 from .errors import UsageError
 from .reader import CLOUD, Reader, Scene, StoredObject
 from .units import file_sha256
@@ -652,4 +651,8 @@ def open(path):  # noqa: A001 - mirrors h5py.File / builtins.open for a dataset
     binsim.reader.Reader
         A :class:`Dataset`, or a :class:`binsim.bop_read.BopDataset` for a directory.
     """
-    return BopDataset(path) if Path(path).is_dir() else Dataset(path)
+    if Path(path).is_dir():
+        from .bop_read import BopDataset  # here, not at the top: reading a .h5 file loads neither Open3D nor trimesh
+
+        return BopDataset(path)
+    return Dataset(path)

@@ -151,3 +151,13 @@ def test_every_module_imports_in_a_fresh_interpreter_in_any_order(seed):
     done = subprocess.run([sys.executable, "-c", code, *names], cwd=ROOT, capture_output=True, text=True)
     assert done.returncode == 0, (f"seed {seed}, import order: {' '.join(names)}\n"
                                   + "\n".join(done.stderr.strip().splitlines()[-8:]))
+
+
+def test_reading_a_dataset_file_loads_neither_open3d_nor_trimesh(tiny_data):
+    # They cost seconds of import; a reader of a .h5 file needs h5py and numpy only.
+    code = ("import sys, binsim.dataset as d\n"
+            f"with d.open({str(tiny_data)!r}) as data:\n"
+            "    s = data[0]; s.points; data.objects; data.ground_truth(0)\n"
+            "print(sorted(m for m in ('open3d', 'trimesh', 'pybullet') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
