@@ -71,7 +71,7 @@ def test_wheel_installed_outside_the_repository_finds_its_parts_and_configs(tmp_
     assert not (tmp_path / "cache").exists()  # the shipped convex decomposition was found in the wheel
     out = _run(["bench", "run", ESTIMATOR, "--data", "datasets/conrod.h5", "--no-icp", "--workers", "1",
                 "--quiet"], work, env)
-    assert f"| {ESTIMATOR} |" in out and (work / "results" / "conrod" / "summary.json").exists()
+    assert f"| {ESTIMATOR} |" in out and (work / "runs" / "conrod" / "summary.json").exists()
 
 
 def test_constraints_pin_every_dependency_within_its_range():
