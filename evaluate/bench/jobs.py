@@ -1,5 +1,6 @@
 """The benchmark job: estimators run on a dataset's scenes, their results written, scored and summarised."""
 
+import dataclasses
 from pathlib import Path
 
 from binsim import dataset as ds_mod
@@ -59,8 +60,7 @@ def run_benchmark(names, data_path, out_dir, scenes=None, params_files=None, pro
     dict
         The summary written to ``summary.json``.
     """
-    opts = RunOptions(**option_fields) if options is None else \
-        RunOptions(**{**options.__dict__, **option_fields})
+    opts = dataclasses.replace(options or RunOptions(), **option_fields)
     out_dir = Path(out_dir)
     bases, variants = variant_names(names, opts.with_icp)
     params_files = parse_params_files(params_files, bases)
