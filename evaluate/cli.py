@@ -130,7 +130,7 @@ def _default_data(cfg, quiet):
 
 
 def cmd_run(args):
-    from .bench import RunOptions, dataset_name, invalid_note, load_bench_config, run_benchmark, summary_table, \
+    from .bench import RunOptions, compact_table, dataset_name, invalid_note, load_bench_config, run_benchmark, \
         variant_names
 
     cfg = load_bench_config(args.config)
@@ -150,7 +150,7 @@ def cmd_run(args):
         for bar in bars.values():
             bar.close()
     print(f"\n{data}: {len(summary['scenes'])} scenes -> {out}/\n")
-    print(summary_table(summary))
+    print(compact_table(summary, out / "summary.md"), end="")
     _note(invalid_note(summary))
 
 
@@ -218,7 +218,7 @@ def cmd_tune(args):
 def cmd_score(args):
     from tqdm import tqdm
 
-    from .bench import invalid_note, load_bench_config, score_results, summary_table, write_summary
+    from .bench import compact_table, invalid_note, load_bench_config, score_results, write_summary
 
     cfg = load_bench_config(args.config)
     parallel.check_executor("local", args.workers)
@@ -247,10 +247,9 @@ def cmd_score(args):
         print(f"{method}: scored scenes {what['scenes']} of {args.data} ({what['why']}); rows for scenes "
               f"{what['with_rows']}; ground truth {summary['ground_truth'][:12]}")
     print()
-    print(summary_table(summary))
     if args.out:
         write_summary(args.out, summary)
-        print(f"wrote {args.out}/summary.json and summary.md")
+    print(compact_table(summary, args.out / "summary.md" if args.out else None), end="")
     _note(invalid_note(summary))
 
 

@@ -107,9 +107,12 @@ def test_score_cli_matches_run(tiny_data, tmp_path, capsys):
     out = capsys.readouterr().out.splitlines()
     # It says what it scored: the scenes the sidecar holds, and the ground truth they were checked against.
     assert out[0].startswith(f"ppf: scored scenes 0..2 (3 scenes) of {tiny_data} (sidecar)")
-    scored = out[out.index("") + 3]
-    # Same estimator, part and recall columns (timing columns are not in the CSV-only score).
-    assert scored.split("|")[1:6] == table.split("|")[1:6]
+    scored = out[out.index("") + 3].split("|")
+    # Same estimator, part, top-1 and recalls as the run's summary.md (the terminal's table is the compact one).
+    full = table.split("|")
+    assert scored[1:4] == full[1:4] and scored[4].split()[0] == full[4].strip() and scored[5] == full[5]
+    table_lines = out[out.index("") + 1:-1]  # the last line names where the full table is
+    assert out[-1].startswith("Every column: ") and all(len(x) <= bench.summary.COMPACT_WIDTH for x in table_lines)
     # The progress callback (the bar of bench score) hears of every scene, chunk by chunk, in order of ending.
     heard = []
     bench.score_results(tiny_data, {"ppf": tmp_path / "ppf_conrod-test.csv"}, progress=lambda n, t: heard.append((n, t)))
@@ -224,3 +227,15 @@ def test_results_files_are_named_as_bop_toolkit_parses_them():
     # METHOD_DATASET-SPLIT.csv: bop_toolkit splits at "_" and "-", so the dataset's name loses them.
     assert bench.csv_name("ppf+icp", "my_bin-2") == "ppf-icp_mybin2-test.csv"
     assert bench.csv_name("fgr", "conrod") == "fgr_conrod-test.csv"
+
+
+def test_the_terminal_table_fits_100_characters_with_long_names(tiny_data, tmp_path):
+    summary = bench.run_benchmark(["ppf"], tiny_data, tmp_path, with_icp=False)
+    ppf = summary["variants"]["ppf"]
+    long = {**summary, "variants": {"ppf-opencv+icp-of-a-long-plugin": {
+        **ppf, "objects": {"a_part_with_a_very_long_name": ppf["objects"]["conrod"]}}}}
+    for s in (summary, long):
+        *table, where = bench.compact_table(s, tmp_path / "summary.md").splitlines()
+        assert all(len(line) <= bench.summary.COMPACT_WIDTH for line in table) and len(table) == 4
+        assert where == f"Every column and the legend: {tmp_path / 'summary.md'}"
+    assert "| ppf | conrod | " in bench.compact_table(summary)

@@ -212,7 +212,7 @@ def _table(capsys, argv):
     start = next(i for i, r in enumerate(lines) if r.startswith("| estimator | part |"))
     end = next(i for i in range(start, len(lines)) if not lines[i].startswith("|"))  # the per-part table only
     rows = [r.split("|") for r in lines[start + 2:end]]
-    return {r[2].strip(): (float(r[3]), float(r[4]), float(r[5])) for r in rows}
+    return {r[2].strip(): (float(r[3]), float(r[4].split()[0]), float(r[5])) for r in rows}  # total: "x (lo–hi)"
 
 
 def test_bench_runs_on_a_bop_dataset_and_scores_it_like_the_h5(exported, tmp_path, capsys):

@@ -10,10 +10,10 @@ from .jobs import make_job, run_benchmark
 from .options import (BENCH_RULES, PROTOCOLS, RunOptions, load_bench_config, parse_params_files, parse_scenes,
                       variant_names)
 from .scoring import score_results, score_variants
-from .summary import invalid_note, summary_table, write_summary
+from .summary import compact_table, invalid_note, summary_table, write_summary
 from .writing import SCENE_STATUSES
 
-__all__ = ["BENCH_RULES", "PROTOCOLS", "SCENE_STATUSES", "DatasetRef", "RunOptions", "csv_name", "dataset_name",
+__all__ = ["BENCH_RULES", "PROTOCOLS", "SCENE_STATUSES", "DatasetRef", "RunOptions", "compact_table", "csv_name", "dataset_name",
            "dataset_sha256", "invalid_note",
            "load_bench_config", "make_job", "parse_params_files", "parse_scenes", "run_benchmark", "score_results",
            "score_variants", "summary_table", "variant_names", "write_summary"]

@@ -224,6 +224,8 @@ def _flag(rec, first_missed):
 def _variant_figures(recs, op, splits, single_pose):
     """One variant's summary entry: per object, pooled BOP scores, intervals, and the split figures."""
     objects = summarize(recs, op)
+    for name, r in objects.items():
+        r["intervals"] = interval_figures([x for x in recs if x["object"] == name], op)
     if single_pose:  # the figure reported before the thesis' top-1 was: the first pose found
         for name, r in objects.items():
             r["top1_first_pose"] = top1_recall([{**x, "top1_miss": False} for x in recs if x["object"] == name], op)

@@ -51,9 +51,39 @@ def summary_table(summary):
     return "\n".join([head, *rows]) + "\n" + note + interval_table(summary)
 
 
-def _ci(figures, key):
+# The terminal's table: the headline columns, fitting this many characters (summary.md has every column).
+COMPACT_WIDTH = 100
+
+
+def compact_table(summary, full=None):
+    """The headline figures per variant and part, each line at most :data:`COMPACT_WIDTH` characters.
+
+    ``full``: the path of ``summary.md``, named under the table. Long names are cut to fit.
+    """
+    nan = float("nan")
+    lines = ["| estimator | part | top-1 | total, 95 % CI | greedy | AR, 95 % CI | te mm | re ° | s/scene |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for v, s in summary["variants"].items():
+        for o, r in s["objects"].items():
+            f = r.get("intervals")
+            total = _ci(f, "total", 2) if f else f"{r['total']:.3f}"
+            ar = _ci(f, "ar", 2) if f else f"{r.get('ar', nan):.3f}"
+            tail = (f" | {r['top1']:.3f} | {total} | {r['total_greedy']:.3f} | {ar} | {r['median_te']:.1f} | "
+                    f"{r['median_re']:.1f} | {s.get('seconds_per_scene', nan):.2f} |")
+            over = len(f"| {v} | {o}{tail}") - COMPACT_WIDTH  # cut the part's name, then the estimator's
+            part = o[:max(6, len(o) - max(over, 0))]
+            name = v[:max(8, len(v) - max(over - (len(o) - len(part)), 0))]
+            lines.append(f"| {name} | {part}{tail}")
+    op = summary["operating_point"]
+    lines.append(f"te < {op['tau_trans_mm']:g} mm, re < {op['tau_rot_deg']:g}°; total: Hungarian, visib ≥ "
+                 f"{op['min_visib']:g}; CI: bootstrap over scenes.")
+    lines.append(f"Every column and the legend: {full}" if full else "Every column: bench score ... --out DIR")
+    return "\n".join(lines) + "\n"
+
+
+def _ci(figures, key, digits=3):
     lo, hi = figures[f"{key}_ci"]
-    return f"{figures[key]:.3f} ({lo:.3f}–{hi:.3f})"
+    return f"{figures[key]:.3f} ({lo:.{digits}f}–{hi:.{digits}f})"
 
 
 def interval_table(summary):
