@@ -13,7 +13,7 @@ from binsim.gt_digest import frame_digest, ground_truth_digests
 from binsim.reader import Reader
 from binsim.objects import load_object
 from conftest import tiny_config
-from evaluate import bench, results
+from evaluate import bench, results, runs
 from evaluate.bootstrap import interval_figures
 from evaluate.cli import main
 from evaluate.score import object_tables, scene_records
@@ -138,3 +138,17 @@ def test_top1_of_pick_and_remove_is_the_answer_on_the_whole_scene(tiny_data, tmp
     side = json.loads((tmp_path / "late_conrod-test.json").read_text())
     assert all(s["first_miss"] == ["conrod"] for s in side["scenes"].values())
     assert "the first pose found instead" in (tmp_path / "summary.md").read_text()
+
+
+def test_bench_report_takes_the_same_piles_in_another_file_and_refuses_others(run, tmp_path):
+    out, summary, _ = run
+    same, other = _make(tmp_path / "same.h5", 0), _make(tmp_path / "other.h5", 7)
+    for data in (same, other):
+        folder = tmp_path / data.stem
+        shutil.copytree(out, folder)
+        (folder / "summary.json").write_text(json.dumps({**json.loads((out / "summary.json").read_text()),
+                                                         "dataset": str(data)}))
+    assert runs.dataset_path(runs.load_run(tmp_path / "same")) == same
+    with pytest.raises(UsageError, match=f"ground truth [0-9a-f]{{12}} at its scenes, the run's "
+                                         f"{summary['ground_truth'][:12]}"):
+        runs.dataset_path(runs.load_run(tmp_path / "other"))
