@@ -173,7 +173,7 @@ def _number(text):
         return float("nan")
 
 
-def read_hypotheses(path, obj_ids, image_index=None):
+def read_hypotheses(path, obj_ids, image_index=None, skip=()):
     """A BOP results CSV as hypotheses per scene.
 
     Parameters
@@ -184,6 +184,8 @@ def read_hypotheses(path, obj_ids, image_index=None):
     image_index : dict or None
         ``(scene_id, im_id)`` -> scene index (from :func:`dataset_ids`); None: a binsim
         dataset's ids, scene index = scene_id and im_id 0.
+    skip : collection of (int, int)
+        Images whose rows are passed over: those of a checked run that the dataset does not hold.
 
     Returns
     -------
@@ -201,6 +203,8 @@ def read_hypotheses(path, obj_ids, image_index=None):
         if row["obj_id"] not in names:
             raise UsageError(f"{path}: obj_id {row['obj_id']} is not one of the dataset's objects {obj_ids}")
         image = (row["scene_id"], row["im_id"])
+        if image in skip:
+            continue
         if image_index is None:
             index = image[0] if image[1] == 0 else None
         else:

@@ -42,18 +42,30 @@ def read_sidecar(csv):
     return side if isinstance(side, dict) and "scenes" in side else None
 
 
-def sidecar_scenes(ref, csv, side):
-    """The scene indices a sidecar's results hold, after checking they were made on ``ref``'s ground truth.
+def sidecar_scenes(ref, csv, side, wanted=None):
+    """The dataset's indices of the scenes a sidecar's results hold, after checking that ``wanted`` of them
+    (default all) were made on ``ref``'s ground truth.
 
     Raises
     ------
     UsageError
-        One line naming both digests when the ground truth differs, or both file hashes when
-        the sidecar predates ground-truth digests and the file is another.
+        A scene to score is not in the results or not in the dataset; the ground truth of the scenes
+        to score differs (one line naming both digests); or the sidecar predates ground-truth
+        digests and the file is another (both file hashes named).
     """
     index = {tuple(im): i for i, im in enumerate(ref.image_ids)}
-    held = sorted(index[tuple(im)] for im in side["image_ids"].values() if tuple(im) in index) \
-        if "image_ids" in side else sorted(int(i) for i in side["scenes"])
+    # The run's scene index -> the dataset's (the same for the .h5 a run was made on; a BOP export may differ).
+    run_to_data = ({int(i): index.get(tuple(im)) for i, im in side["image_ids"].items()} if "image_ids" in side
+                   else {int(i): int(i) if int(i) < len(ref) else None for i in side["scenes"]})
+    data_to_run = {d: i for i, d in run_to_data.items() if d is not None}
+    held = sorted(data_to_run)
+    if wanted is not None and set(wanted) - set(held):
+        raise UsageError(f"--scenes: scene {min(set(wanted) - set(held))} is not in {csv} "
+                         f"(its sidecar holds scenes {span(held)})")
+    absent = sorted(i for i, d in run_to_data.items() if d is None)
+    if wanted is None and absent:
+        raise UsageError(f"{csv} holds {len(run_to_data)} scenes, {len(absent)} of them not in {ref.path} "
+                         f"(first: the run's scene {absent[0]}); score the others with --scenes")
     recorded = side.get("ground_truth")
     if recorded is None:
         if side.get("dataset_sha256") != ref.sha256:
@@ -61,10 +73,13 @@ def sidecar_scenes(ref, csv, side):
                              f"({str(side.get('dataset_sha256'))[:12]}) is not {ref.path} ({ref.sha256[:12]}): "
                              "cannot tell the same piles from other ones, refusing to score")
         return held
-    why = ref.mismatch(recorded)
+    scored = held if wanted is None else wanted
+    checked = {"objects": recorded["objects"],
+               "scenes": {d: recorded["scenes"][str(data_to_run[d])] for d in scored}}
+    why = ref.mismatch(checked)
     if why:
-        raise UsageError(f"{csv} was made on ground truth {combined(recorded)[:12]}, {ref.path} holds "
-                         f"{ref.digest(held)[:12]} at its scenes ({why}): other piles, refusing to score")
+        raise UsageError(f"{csv} was made on ground truth {combined(checked)[:12]}, {ref.path} holds "
+                         f"{ref.digest(scored)[:12]} at those scenes ({why}): other piles, refusing to score")
     return held
 
 
@@ -106,12 +121,11 @@ def score_results(data, csvs, op=OperatingPoint(), scenes=None, workers=1, execu
     per_variant, first_miss, scored, tuned = {}, {}, {}, None
     for v, path in csvs.items():
         side = read_sidecar(path)
-        held = None if side is None else sidecar_scenes(ref, path, side)
-        if wanted is not None and held is not None and set(wanted) - set(held):
-            raise UsageError(f"--scenes: scene {min(set(wanted) - set(held))} is not in {path} "
-                             f"(its sidecar holds scenes {span(held)})")
+        held = None if side is None else sidecar_scenes(ref, path, side, wanted)
         chosen = list(wanted if wanted is not None else held if held is not None else range(len(ref)))
-        hyps = results.read_hypotheses(path, ref.obj_ids, index)
+        # Rows of scenes the dataset does not hold: sidecar_scenes allowed them only when --scenes leaves them out.
+        absent = {tuple(im) for im in (side or {}).get("image_ids", {}).values()} - set(index)
+        hyps = results.read_hypotheses(path, ref.obj_ids, index, skip=absent)
         per_variant[v] = {i: hyps.get(i, []) for i in chosen}
         scenes_meta = (side or {}).get("scenes", {})
         first_miss[v] = {i: scenes_meta.get(str(i), {}).get("first_miss", []) for i in chosen}
