@@ -43,8 +43,8 @@ def read_sidecar(csv):
 
 
 def sidecar_scenes(ref, csv, side, wanted=None):
-    """The dataset's indices of the scenes a sidecar's results hold, after checking that ``wanted`` of them
-    (default all) were made on ``ref``'s ground truth.
+    """The scenes a sidecar's results hold, ``{dataset index: the run's index}``, after checking that ``wanted``
+    of them (default all) were made on ``ref``'s ground truth.
 
     Raises
     ------
@@ -72,7 +72,7 @@ def sidecar_scenes(ref, csv, side, wanted=None):
             raise UsageError(f"{csv}: its sidecar records no ground-truth digest and its dataset "
                              f"({str(side.get('dataset_sha256'))[:12]}) is not {ref.path} ({ref.sha256[:12]}): "
                              "cannot tell the same piles from other ones, refusing to score")
-        return held
+        return data_to_run
     scored = held if wanted is None else wanted
     checked = {"objects": recorded["objects"],
                "scenes": {d: recorded["scenes"][str(data_to_run[d])] for d in scored}}
@@ -80,7 +80,7 @@ def sidecar_scenes(ref, csv, side, wanted=None):
     if why:
         raise UsageError(f"{csv} was made on ground truth {combined(checked)[:12]}, {ref.path} holds "
                          f"{ref.digest(scored)[:12]} at those scenes ({why}): other piles, refusing to score")
-    return held
+    return data_to_run
 
 
 def score_results(data, csvs, op=OperatingPoint(), scenes=None, workers=1, executor="local", progress=None,
@@ -121,18 +121,19 @@ def score_results(data, csvs, op=OperatingPoint(), scenes=None, workers=1, execu
     per_variant, first_miss, scored, tuned = {}, {}, {}, None
     for v, path in csvs.items():
         side = read_sidecar(path)
-        held = None if side is None else sidecar_scenes(ref, path, side, wanted)
-        chosen = list(wanted if wanted is not None else held if held is not None else range(len(ref)))
+        held = None if side is None else sidecar_scenes(ref, path, side, wanted)  # dataset index -> run's
+        chosen = list(wanted if wanted is not None else sorted(held) if held is not None else range(len(ref)))
         # Rows of scenes the dataset does not hold: sidecar_scenes allowed them only when --scenes leaves them out.
         absent = {tuple(im) for im in (side or {}).get("image_ids", {}).values()} - set(index)
         hyps = results.read_hypotheses(path, ref.obj_ids, index, skip=absent)
         per_variant[v] = {i: hyps.get(i, []) for i in chosen}
         scenes_meta = (side or {}).get("scenes", {})
-        first_miss[v] = {i: scenes_meta.get(str(i), {}).get("first_miss", []) for i in chosen}
+        first_miss[v] = {i: scenes_meta.get(str((held or {}).get(i, i)), {}).get("first_miss", []) for i in chosen}
         scored[v] = {"scenes": span(chosen), "why": "--scenes" if wanted is not None else
                      "sidecar" if held is not None else "all: no sidecar", "with_rows": span(sorted(hyps))}
         if side is not None and side.get("tuning_scenes") is not None:
-            tuned = sorted(set(tuned or []) | set(side["tuning_scenes"]))
+            run_to_data = {r: d for d, r in held.items()}
+            tuned = sorted(set(tuned or []) | {run_to_data[i] for i in side["tuning_scenes"] if i in run_to_data})
     if tuning_scenes is not None:
         tuned = parse_scenes(tuning_scenes, len(ref)) if isinstance(tuning_scenes, str) else list(tuning_scenes)
     summary = score_variants(ref, per_variant, op, workers, executor, progress, first_miss, tuned)
