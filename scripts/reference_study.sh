@@ -26,5 +26,7 @@ for part in $PARTS; do
         "$([ -z "$(git status --porcelain -- binsim evaluate configs cad)" ] && echo false || echo true)" \
         "$(date -u +%Y-%m-%dT%H:%M:%SZ)" > "results/$part/study.json"
 done
-# One overlay scene per part keeps the committed report small.
-bench report $(for part in $PARTS; do echo "results/$part"; done) --out results/report --scenes 24
+# One overlay scene per part keeps the committed report small. The report covers the parts this study
+# made (a study.json beside their results), so re-running some parts keeps the others in it.
+bench report $(for part in conrod brake_disc pipe crankshaft; do
+    [ -f "results/$part/study.json" ] && echo "results/$part"; done) --out results/report --scenes 24
