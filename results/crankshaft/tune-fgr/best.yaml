@@ -4,4 +4,4 @@ defaults: {voxel_size: 0.05, normal_radius: 2.0, normal_max_nn: 30, fpfh_radius:
   fpfh_max_nn: 100, mutual_filter: true, division_factor: 1.4, distance_threshold: 1.0,
   iteration_number: 64, tuple_scale: 0.95, maximum_tuple_count: 1000, seed: 0}
 parts:
-  crankshaft: {voxel_size: 0.07, division_factor: 2.0, iteration_number: 32, tuple_scale: 0.9}
+  crankshaft: {voxel_size: 0.06, tuple_scale: 0.9}
