@@ -82,7 +82,7 @@ def evaluate_scene(R_est, t_est, scores, R_gt, t_gt, visib_fract, pts, syms, dia
         :func:`evaluate.metrics.hull_points`); default ``pts``. The thesis cost and the
         errors stay on ``pts``.
     centre : (3,) float, optional
-        The model's centre [mm] (:func:`evaluate.metrics.surface_centroid`): ``te`` is
+        The model's centre [mm] (:func:`evaluate.centre.surface_centroid`): ``te`` is
         measured there and MSSD's pre-check is about it, so that neither depends on
         where the mesh's origin lies. Default the origin (bop_toolkit's).
 
@@ -129,7 +129,7 @@ def evaluate_scene(R_est, t_est, scores, R_gt, t_gt, visib_fract, pts, syms, dia
                       max_error=mssd_max).reshape(h, k)
     # bop_toolkit's eval_calc_errors skips pairs whose bounding spheres do not overlap (about the
     # origins there). About the centre this hides no MSSD below 0.5 d: MSSD is at least the centres'
-    # distance, less how far a symmetry moves the centre (metrics.surface_centroid).
+    # distance, less how far a symmetry moves the centre (centre.surface_centroid).
     gap = (pair[0] @ centre + pair[1]) - (pair[2] @ centre + pair[3])
     mssd[np.linalg.norm(gap, axis=1).reshape(h, k) >= diameter] = np.inf
 

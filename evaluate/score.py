@@ -6,7 +6,8 @@ from binsim.objects import scale_symmetries
 from binsim.units import MM
 
 from ._checks import rigid_ok
-from .metrics import hull_points, mspd_batch, surface_centroid
+from .centre import surface_centroid
+from .metrics import hull_points, mspd_batch
 from .recall import (BOP_MSPD_WIDTH, BOP_THRESHOLDS, bop19_scores, bop_top, error_histograms, evaluate_scene,
                      group_by_object, recall_curves, precision, top1_recall, total_recall)
 from .operating_point import OperatingPoint
@@ -26,7 +27,7 @@ def object_tables(objects, op=OperatingPoint()):
     ``models_eval`` holds, bop_toolkit's MSSD and MSPD points) and ``hull`` their convex-hull
     vertices (MSSD's maximum is reached there); ``renderer``: a
     :class:`evaluate.vsd.DepthRenderer` of the mesh; ``syms``: symmetry transforms;
-    ``diameter``; ``centre`` (3,): the model's centre (:func:`evaluate.metrics.surface_centroid`),
+    ``diameter``; ``centre`` (3,): the model's centre (:func:`evaluate.centre.surface_centroid`),
     where te is measured and about which the MSSD and VSD pre-checks are, and ``radius``: the
     largest distance from it to a vertex (VSD's bounding sphere).
 

@@ -212,7 +212,7 @@ def vsd_errors(dist_test, K, renderer, R_est, t_est, R_gt, t_gt, diameter, delta
         Misalignment tolerances, fractions of the diameter (default :data:`VSD_TAUS`).
     centre : (3,) float, optional
         Centre of the bounding sphere in the model frame, unit of ``t``: the model's centre
-        (:func:`evaluate.metrics.surface_centroid`) makes the test independent of where the
+        (:func:`evaluate.centre.surface_centroid`) makes the test independent of where the
         mesh's origin lies. Default the origin (bop_toolkit's).
     radius : float, optional
         Radius of the bounding sphere, unit of ``t``: the largest distance from ``centre`` to

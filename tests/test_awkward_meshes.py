@@ -18,6 +18,7 @@ from binsim.objects import load_object
 from binsim.paths import CAD_DIR
 from conftest import TINY_CAMERA, stored
 from evaluate import metrics, recall, score
+from evaluate.centre import surface_centroid
 from evaluate.operating_point import OperatingPoint
 from evaluate.symmetry import symmetry_transforms
 
@@ -196,7 +197,7 @@ def test_a_symmetric_part_with_its_origin_100_mm_off_scores_zero_for_a_symmetric
     # MSSD's pre-check about the origins (bop_toolkit's) skips it; about the ring's centre it stays exact.
     poses = np.stack([R_gt @ S[:3, :3] for S in (half_turn, flipped)]), np.stack([R_gt @ S[:3, 3] + t_gt
                                                                                   for S in (half_turn, flipped)])
-    centre = metrics.surface_centroid(m.mesh.vertices, m.mesh.faces)
+    centre = surface_centroid(m.mesh.vertices, m.mesh.faces)
     assert np.allclose(centre, [0.1, 0.0, 0.0], atol=1e-6)
     args = (*poses, [0.9, 0.8], R_gt[None], t_gt[None], [1.0], pts, syms, m.diameter)
     rec = recall.evaluate_scene(*args, centre=centre)

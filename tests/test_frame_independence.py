@@ -17,7 +17,7 @@ from binsim.generate import make_scene, make_setup
 from binsim.objects import load_object
 from conftest import stored, tiny_config
 from evaluate import recall, score
-from evaluate.metrics import surface_centroid
+from evaluate.centre import surface_centroid
 from evaluate.operating_point import OperatingPoint
 
 # conrod: a flip, its centre 15 mm from its origin; pipe: continuous + flip, centred on its origin.

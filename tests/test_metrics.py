@@ -7,7 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import bop_reference as bop
-from evaluate import metrics
+from evaluate import centre, metrics
 from evaluate.symmetry import symmetry_transforms
 
 FLIP_X = [1, 0, 0, 0, 0, -1, 0, 0, 0, 0, -1, 0, 0, 0, 0, 1]
@@ -189,20 +189,20 @@ def test_surface_centroid_follows_the_surface_not_the_frame_nor_the_tessellation
 
     box = trimesh.creation.box([40.0, 30.0, 20.0])
     box.apply_translation([100.0, -50.0, 7.0])
-    np.testing.assert_allclose(metrics.surface_centroid(box.vertices, box.faces), [100.0, -50.0, 7.0], atol=1e-12)
+    np.testing.assert_allclose(centre.surface_centroid(box.vertices, box.faces), [100.0, -50.0, 7.0], atol=1e-12)
     # One face split into many triangles: the vertices' mean moves, the centroid does not.
     fine = box.subdivide(face_index=[0, 1]).subdivide(face_index=[0, 1])
     assert np.linalg.norm(fine.vertices.mean(axis=0) - [100.0, -50.0, 7.0]) > 1.0
-    np.testing.assert_allclose(metrics.surface_centroid(fine.vertices, fine.faces), [100.0, -50.0, 7.0], atol=1e-12)
+    np.testing.assert_allclose(centre.surface_centroid(fine.vertices, fine.faces), [100.0, -50.0, 7.0], atol=1e-12)
     # Covariant under a rigid transform; an open shell (no volume) has one too, on its axis.
     R, t = rot([1, -2, 0.5], 77), np.array([1000.0, 20.0, -300.0])
-    np.testing.assert_allclose(metrics.surface_centroid(fine.vertices @ R.T + t, fine.faces),
+    np.testing.assert_allclose(centre.surface_centroid(fine.vertices @ R.T + t, fine.faces),
                                R @ [100.0, -50.0, 7.0] + t, atol=1e-9)
     tube = trimesh.creation.cylinder(radius=20, height=60, sections=48)
     tube = trimesh.Trimesh(tube.vertices + [5.0, 0.0, 30.0], tube.faces[np.abs(tube.face_normals[:, 2]) < 0.5])
-    np.testing.assert_allclose(metrics.surface_centroid(tube.vertices, tube.faces), [5.0, 0.0, 30.0], atol=1e-12)
+    np.testing.assert_allclose(centre.surface_centroid(tube.vertices, tube.faces), [5.0, 0.0, 30.0], atol=1e-12)
     with pytest.raises(ValueError, match="positive area"):
-        metrics.surface_centroid(np.zeros((3, 3)), [[0, 1, 2]])
+        centre.surface_centroid(np.zeros((3, 3)), [[0, 1, 2]])
 
 
 def test_mssd_batch_max_error_only_hides_values_at_or_above_it(rng):
