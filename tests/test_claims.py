@@ -60,7 +60,7 @@ NUMBER = re.compile(r"(?<![\w.\-])\d+(?:\.\d+)?(?:e-?\d+)?")
 DASHES = {"-", "–", "—"}
 PARTS = ["conrod", "brake_disc", "pipe", "crankshaft"]
 RUNS = ["kinect", "ideal", "gaussian", "kinect-gap1", "kinect-gap6"]
-REDONE = ["conrod"]                                      # re-run with today's code (results/conrod/study.json)
+REDONE = ["conrod", "crankshaft"]                       # re-run with today's code (results/<part>/study.json)
 OLD_PARTS = [p for p in PARTS if p not in REDONE]        # the study of 2026-12-15
 OLD = "b007590"                                          # the last commit with the old study's conrod
 
@@ -735,14 +735,18 @@ QUOTES = [
     (CR, "`fgr`'s top-1 fell from 0.320 to 0.140 by its definition: the first pose found, as the old study "
          "counted it, gives 0.360 on the new piles (`top1_first_pose`).",
      [H(OLD, "conrod", "fgr", "top1"), P("conrod", "fgr", "top1"), P("conrod", "fgr", "top1_first_pose")]),
+    (CR, "**The crankshaft against the old study's crankshaft** (commit b007590, `results/crankshaft/summary.json`): "
+         "`ppf` 0.947 → 0.968, `ppf-opencv` 0.858 → 0.855, `fgr` 0.000 → 0.007 (total recall, all instances)",
+     [s for v in ("ppf", "ppf-opencv", "fgr")
+      for s in (H(OLD, "crankshaft", v, "total_all"), P("crankshaft", v, "total_all"))]),
     # against the thesis' conclusions
     (CR, "finds 0.88–1.00 of all instances (top-1 0.88–1.00)",
      [lo(*ALL_PPF), hi(*ALL_PPF), lo(*[P(p, "ppf", "top1") for p in PARTS]),
       hi(*[P(p, "ppf", "top1") for p in PARTS])]),
-    (CR, "0.00–0.05 (conrod 0.047, brake disc 0.012, pipe 0.037, crankshaft 0.000)",
+    (CR, "0.01–0.05 (conrod 0.047, brake disc 0.012, pipe 0.037, crankshaft 0.007)",
      [lo(*[P(p, "fgr", "total_all") for p in PARTS]), hi(*[P(p, "fgr", "total_all") for p in PARTS])]
      + [P(p, "fgr", "total_all") for p in PARTS]),
-    (CR, "misses: conrod 695 of 805, brake disc 389 of 414, pipe 754 of 805, crankshaft 273 of 282",
+    (CR, "misses: conrod 695 of 805, brake disc 389 of 414, pipe 754 of 805, crankshaft 266 of 282",
      [s for p in PARTS for s in (P(p, "fgr", "misses"), P(p, "fgr", "instances_all"))]),
     (CR, "On the conrod the 95 % intervals are far apart (`ppf` 0.984–0.998, `fgr` 0.034–0.063), and by the "
          "thesis' top-1 FGR answers a whole pile right in 7 of 50 scenes (0.140): its first call, on the whole "
@@ -754,12 +758,12 @@ QUOTES = [
     (CR, "Algorithm 5 at its configured values finds 0.019 and the tuned point (τ = 0.9) 0.061",
      [lit(5), G("conrod", "fgr", "features", "fgr", "start"), Y("conrod", "fgr", "tuple_scale"),
       same(G("conrod", "fgr", "features", "fgr", "best"), G("conrod", "fgr", "optimisation", "fgr", "best"))]),
-    (CR, "(conrod 0.991 vs 0.912, brake disc 0.877 vs 0.655, pipe 1.000 vs 0.894, crankshaft 0.947 vs 0.858, "
+    (CR, "(conrod 0.991 vs 0.912, brake disc 0.877 vs 0.655, pipe 1.000 vs 0.894, crankshaft 0.968 vs 0.855, "
          "all instances; on the conrod the 95 % intervals do not overlap, 0.984–0.998 against 0.887–0.937)",
      [s for p in PARTS for s in (P(p, "ppf", "total_all"), P(p, "ppf-opencv", "total_all"))]
      + [lit(95), S("conrod", "ppf", None, "total_ci", 0), S("conrod", "ppf", None, "total_ci", 1),
         S("conrod", "ppf-opencv", None, "total_ci", 0), S("conrod", "ppf-opencv", None, "total_ci", 1)]),
-    (CR, "greedy 0.87–1.00 against 0.56–0.69, AR_MSSD 0.75–1.00 against 0.53–0.70 "
+    (CR, "greedy 0.87–1.00 against 0.56–0.69, AR_MSSD 0.75–1.00 against 0.53–0.69 "
          "(conrod AR 0.952 against 0.573)",
      [f(*[P(p, v, k) for p in PARTS]) for k in ("total_greedy_all", "ar_mssd")
       for v in ("ppf", "ppf-opencv") for f in (lo, hi)]
@@ -793,8 +797,9 @@ QUOTES = [
      [same(*[unique_points(p, "ppf") for p in OLD_PARTS]), lambda: min(THESIS_4_1["sampling_rate"].values()),
       lit(30)]),
     (CR, "conrod 0.992 → 0.996 (stage 1, from table 4.1 without postprocessing: 259 to 260 of 261 instances; all 12 "
-         "stage-2 points tie at 0.996), and in the old study, from the thesis' values: brake disc 0.909 → 0.917 "
-         "(stage 1 ties, stage 2's filter gains), pipe 0.996 → 1.000 (stage 1), crankshaft 0.944 → 0.955",
+         "stage-2 points tie at 0.996), crankshaft 0.934 → 0.978 (stage 1, 85 to 89 of 91 instances; stage 2 keeps "
+         "its start), and in the old study, from the thesis' values: brake disc 0.909 → 0.917 "
+         "(stage 1 ties, stage 2's filter gains), pipe 0.996 → 1.000 (stage 1)",
      [G("conrod", "ppf", "voting and clustering", "ppf", "start"),
       G("conrod", "ppf", "voting and clustering", "ppf", "best"), lit(1), lit(4.1),
       times(G("conrod", "ppf", "voting and clustering", "ppf", "start"), S("conrod", "ppf", "tuning", "instances")),
@@ -802,31 +807,43 @@ QUOTES = [
       S("conrod", "ppf", "tuning", "instances"),
       same(ties("conrod", "ppf", "postprocessing", "ppf"), stage_points("conrod", "ppf", "postprocessing", "ppf")),
       G("conrod", "ppf", "postprocessing", "ppf", "best"),
+      G("crankshaft", "ppf", "voting and clustering", "ppf", "start"),
+      same(G("crankshaft", "ppf", "voting and clustering", "ppf", "best"),
+           G("crankshaft", "ppf", "postprocessing", "ppf", "best"),
+           G("crankshaft", "ppf", "postprocessing", "ppf", "start")), lit(1),
+      times(G("crankshaft", "ppf", "voting and clustering", "ppf", "start"),
+            S("crankshaft", "ppf", "tuning", "instances")),
+      times(G("crankshaft", "ppf", "voting and clustering", "ppf", "best"),
+            S("crankshaft", "ppf", "tuning", "instances")),
+      S("crankshaft", "ppf", "tuning", "instances"), lit(2),
       G("brake_disc", "ppf", "voting and clustering", "ppf", "start"),
       G("brake_disc", "ppf", "postprocessing", "ppf", "best"), lit(1), lit(2),
       G("pipe", "ppf", "voting and clustering", "ppf", "start"),
-      G("pipe", "ppf", "voting and clustering", "ppf", "best"), lit(1),
-      G("crankshaft", "ppf", "voting and clustering", "ppf", "start"),
-      G("crankshaft", "ppf", "postprocessing", "ppf", "best")]),
+      G("pipe", "ppf", "voting and clustering", "ppf", "best"), lit(1)]),
     (CR, "`ppf+icp` from stage 2's start to its best: conrod 0.996 → 0.996, brake disc 0.909 → 0.917, pipe "
-         "1.000 → 1.000, crankshaft 0.955 → 0.966",
+         "1.000 → 1.000, crankshaft 0.978 → 0.989 (re-scoring on)",
      [lit(2)] + [G(p, "ppf", "postprocessing", "ppf+icp", w) for p in PARTS for w in ("start", "best")]),
+    (CR, "so does the crankshaft's (0.978 and 0.011)",
+     [within(S("crankshaft", "ppf", "tuning", "total"), G("crankshaft", "ppf", "postprocessing", "ppf", "best"), 5e-7),
+      within(S("crankshaft", "fgr", "tuning", "total"), G("crankshaft", "fgr", "optimisation", "fgr", "best"),
+             5e-7)]),
     (CR, "The conrod's run on all 50 scenes agrees with its grid: on the tuning scenes `ppf` and `fgr` score what "
          "their best grid points did (0.996 and 0.061)",
      [S("conrod", "ppf", None, "scenes"),
       within(S("conrod", "ppf", "tuning", "total"), G("conrod", "ppf", "postprocessing", "ppf", "best"), 5e-7),
       within(S("conrod", "fgr", "tuning", "total"), G("conrod", "fgr", "optimisation", "fgr", "best"), 5e-7)]),
-    (CR, "conrod's and the pipe's ICP = True column and of the crankshaft's ICP = False column still names a "
-         "threshold, 10, 10 and 5 mm, which does nothing",
+    (CR, "conrod's and the pipe's ICP = True column and of both crankshaft columns still names a "
+         "threshold, 10, 10, 10 and 5 mm, which does nothing",
      [Y("conrod", "ppf", "filter_threshold_mm", icp=True), Y("pipe", "ppf", "filter_threshold_mm", icp=True),
-      Y("crankshaft", "ppf", "filter_threshold_mm")]),
-    (CR, "The old study kept the thesis' τ_d (brake disc, pipe and crankshaft 0.05/0.07/0.04; its grid: 0.05, "
-         "0.07); the conrod re-run, whose grid has 0.04, took 0.04 where the thesis has 0.05. In its stage 1, 28 "
+      Y("crankshaft", "ppf", "filter_threshold_mm"), Y("crankshaft", "ppf", "filter_threshold_mm", icp=True)]),
+    (CR, "The old study kept the thesis' τ_d (brake disc and pipe 0.05/0.07; its grid: 0.05, "
+         "0.07); the crankshaft re-run kept its 0.04; the conrod re-run, whose grid has 0.04, took 0.04 where the thesis has 0.05. In its stage 1, 28 "
          "of the 72 points tie at the best recall, 5 of them at τ_d 0.05; AR_MSSD decides, and the 6 points that "
          "tie on every figure are all at τ_d 0.04 and n_angle 45",
      [Y(p, "ppf", "sampling_rate") for p in OLD_PARTS]
      + [same(*[tune_grid(p, "ppf", 0, "sampling_rate", i) for p in OLD_PARTS]) for i in (0, 1)]
-     + [tune_grid("conrod", "ppf", 0, "sampling_rate", 0), Y("conrod", "ppf", "sampling_rate"),
+     + [same(Y("crankshaft", "ppf", "sampling_rate"), lambda: THESIS_4_1["sampling_rate"]["crankshaft"]),
+        tune_grid("conrod", "ppf", 0, "sampling_rate", 0), Y("conrod", "ppf", "sampling_rate"),
         lambda: THESIS_4_1["sampling_rate"]["conrod"], lit(1),
         ties("conrod", "ppf", "voting and clustering", "ppf"),
         stage_points("conrod", "ppf", "voting and clustering", "ppf"),
@@ -841,10 +858,14 @@ QUOTES = [
       mean_seconds("conrod", "ppf", "voting and clustering", "ppf", "sampling_rate", 0.04),
       ratio(mean_seconds("conrod", "ppf", "voting and clustering", "ppf", "sampling_rate", 0.04),
             mean_seconds("conrod", "ppf", "voting and clustering", "ppf", "sampling_rate", 0.05)), lit(0.05)]),
-    (CR, "every part (intervals 5/5/5/10; the grids: 5, 10). On the conrod, 5 and 10 are both among the 6 points "
-         "tied on every figure, so 5 is the grid's order",
-     [Y(p, "ppf", "scene_ref_interval") for p in PARTS]
+    (CR, "the conrod, the brake disc and the pipe (intervals 5/5/5; the grids: 5, 10); the crankshaft re-run took 5 "
+         "where the thesis has 10, and its 3 points tied on every figure all have 5. On the conrod, 5 and 10 are "
+         "both among the 6 points tied on every figure, so 5 is the grid's order",
+     [Y(p, "ppf", "scene_ref_interval") for p in ("conrod", "brake_disc", "pipe")]
      + [same(*[tune_grid(p, "ppf", 0, "scene_ref_interval", i) for p in PARTS]) for i in (0, 1)]
+     + [Y("crankshaft", "ppf", "scene_ref_interval"), lambda: THESIS_4_1["scene_ref_interval"]["crankshaft"],
+        full_ties("crankshaft", "ppf", "voting and clustering", "ppf"),
+        only(full_tie_values("crankshaft", "ppf", "voting and clustering", "ppf", "scene_ref_interval"))]
      + [nth(full_tie_values("conrod", "ppf", "voting and clustering", "ppf", "scene_ref_interval"), 0),
         nth(full_tie_values("conrod", "ppf", "voting and clustering", "ppf", "scene_ref_interval"), -1),
         full_ties("conrod", "ppf", "voting and clustering", "ppf"), Y("conrod", "ppf", "scene_ref_interval")]),
@@ -852,6 +873,17 @@ QUOTES = [
          "thresholds, so the grid's order picked 2 d_dist and 15°",
      [full_ties("conrod", "ppf", "voting and clustering", "ppf"), Y("conrod", "ppf", "cluster_translation"),
       Y("conrod", "ppf", "cluster_rotation_deg")]),
+    (CR, "the crankshaft re-run keeps the thesis' 2 d_dist and took 15° against 30°, where its 3 points tied on "
+         "every figure span rotation thresholds 15° to 45°, so again the grid's order picked",
+     [same(Y("crankshaft", "ppf", "cluster_translation"), lambda: THESIS_4_1["cluster_translation"]["crankshaft"]),
+      Y("crankshaft", "ppf", "cluster_rotation_deg"), lambda: THESIS_4_1["cluster_rotation_deg"]["crankshaft"],
+      full_ties("crankshaft", "ppf", "voting and clustering", "ppf"),
+      nth(full_tie_values("crankshaft", "ppf", "voting and clustering", "ppf", "cluster_rotation_deg"), 0),
+      nth(full_tie_values("crankshaft", "ppf", "voting and clustering", "ppf", "cluster_rotation_deg"), -1)]),
+    (CR, "On the crankshaft re-scoring is off without ICP (the start, without postprocessing, is among the best "
+         "and stays) and on with ICP, where it gains recall (0.989 against 0.978).",
+     [G("crankshaft", "ppf", "postprocessing", "ppf+icp", "best"),
+      G("crankshaft", "ppf", "postprocessing", "ppf+icp", "start")]),
     (CR, "all 12 points of each stage-2 column tie at 0.996, and AR_MSSD keeps re-scoring on without ICP (with the "
          "filter: 0.9962, against 0.9958 without postprocessing and 0.9885 with re-scoring alone) and off with ICP "
          "(0.9962 without re-scoring, 0.9920 with it;",
@@ -869,15 +901,18 @@ QUOTES = [
          "above; its three thresholds tie on every figure and the grid's order gave 5 mm)",
      [Y("conrod", "ppf", "filter_threshold_mm"), Y("conrod", "ppf", "filter_threshold_mm")]),
     (CR, "half the stage-2 points tie at the best recall (6 of 12 each; the pipe at 1.000)",
-     [same(ties("pipe", "ppf", "postprocessing", "ppf"), ties("pipe", "ppf", "postprocessing", "ppf+icp"),
-                   ties("crankshaft", "ppf", "postprocessing", "ppf")),
+     [same(ties("pipe", "ppf", "postprocessing", "ppf"), ties("pipe", "ppf", "postprocessing", "ppf+icp")),
       same(stage_points("pipe", "ppf", "postprocessing", "ppf"),
-           stage_points("crankshaft", "ppf", "postprocessing", "ppf")),
+           stage_points("pipe", "ppf", "postprocessing", "ppf+icp")),
       G("pipe", "ppf", "postprocessing", "ppf", "best")]),
-    (CR, "**n_angle**: 45 on the conrod (the thesis' row is garbled in our copy; 30 elsewhere): in the re-run every "
-         "point tied on every figure has 45.",
-     [Y("conrod", "ppf", "n_angles"), same(*[Y(p, "ppf", "n_angles") for p in OLD_PARTS]),
-      only(full_tie_values("conrod", "ppf", "voting and clustering", "ppf", "n_angles"))]),
+    (CR, "On the crankshaft without ICP 4 of the 12 points tie on every figure and the grid's order keeps the "
+         "start; with ICP the 3 best points all have the filter off.",
+     [full_ties("crankshaft", "ppf", "postprocessing", "ppf"), stage_points("crankshaft", "ppf", "postprocessing", "ppf"),
+      ties("crankshaft", "ppf", "postprocessing", "ppf+icp")]),
+    (CR, "**n_angle**: 45 on the conrod and the crankshaft (the thesis' row is garbled in our copy; 30 on the brake "
+         "disc and the pipe): in both re-runs every point tied on every figure has 45.",
+     [same(*[Y(p, "ppf", "n_angles") for p in REDONE]), same(*[Y(p, "ppf", "n_angles") for p in OLD_PARTS]),
+      same(*[only(full_tie_values(p, "ppf", "voting and clustering", "ppf", "n_angles")) for p in REDONE])]),
     (CR, "as good on the brake disc (Hungarian 0.870 → 0.877, all instances)",
      [A("brake_disc", "ppf", "total_all"), P("brake_disc", "ppf", "total_all")]),
     (CR, "how parameters chosen on 15 scenes carry over to the other 35: `ppf` 0.996 (0.989–1.000) on the tuning "
@@ -887,7 +922,11 @@ QUOTES = [
       S("conrod", "ppf", "tuning", "total_ci", 1), S("conrod", "ppf", "held_out", "total"),
       S("conrod", "ppf", "held_out", "total_ci", 0), S("conrod", "ppf", "held_out", "total_ci", 1),
       S("conrod", "ppf+icp", "tuning", "total"), S("conrod", "ppf+icp", "held_out", "total")]),
-    (CR, "the tuned `ppf` reaches 1.000 (pipe) and 0.947 (crankshaft), `ppf+icp` 1.000 and 0.954, all instances",
+    (CR, "On the crankshaft `ppf` has 0.978 (0.948–1.000) on the tuning scenes and 0.963 (0.937–0.989) held out.",
+     [S("crankshaft", "ppf", "tuning", "total"), S("crankshaft", "ppf", "tuning", "total_ci", 0),
+      S("crankshaft", "ppf", "tuning", "total_ci", 1), S("crankshaft", "ppf", "held_out", "total"),
+      S("crankshaft", "ppf", "held_out", "total_ci", 0), S("crankshaft", "ppf", "held_out", "total_ci", 1)]),
+    (CR, "the tuned `ppf` reaches 1.000 (pipe) and 0.968 (crankshaft), `ppf+icp` 1.000 and 0.972, all instances",
      [P("pipe", "ppf", "total_all"), P("crankshaft", "ppf", "total_all"),
       P("pipe", "ppf+icp", "total_all"), P("crankshaft", "ppf+icp", "total_all")]),
     (CR, "the tuple scale 0.9 instead of 0.95 helped on the conrod in the re-run (0.019 → 0.061 on the 15 scenes) "
@@ -902,14 +941,23 @@ QUOTES = [
                  for k in ("division_factor", "distance_threshold", "iteration_number")]
      + [nth(full_tie_values("conrod", "fgr", "optimisation", "fgr", "distance_threshold"), 0),
         lambda: params_at(OLD, "results/conrod/tune-fgr/best.yaml", "conrod")["division_factor"]]),
-    (CR, "(total recall 0.000 at all 13 points)", [grid_max("crankshaft", "fgr"), unique_points("crankshaft", "fgr")]),
-    (CR, "(τ_d 0.07, τ 0.9, d_f 2, 32 iterations)",
-     [Y("crankshaft", "fgr", k) for k in ("voxel_size", "tuple_scale", "division_factor", "iteration_number")]),
+    (CR, "crankshaft stage 1 finds 1 of 91 instances at best (0.000 → 0.011, τ_d 0.06 and τ 0.9) and all 8 stage-2 "
+         "points tie on every figure, so its start (d_f 1.4, δ 1.0, 64 iterations) stays by the grid's order",
+     [lit(1), times(G("crankshaft", "fgr", "features", "fgr", "best"), S("crankshaft", "fgr", "tuning", "instances")),
+      S("crankshaft", "fgr", "tuning", "instances"),
+      G("crankshaft", "fgr", "features", "fgr", "start"), same(grid_max("crankshaft", "fgr"),
+                                                               G("crankshaft", "fgr", "features", "fgr", "best")),
+      Y("crankshaft", "fgr", "voxel_size"), Y("crankshaft", "fgr", "tuple_scale"),
+      same(full_ties("crankshaft", "fgr", "optimisation", "fgr"), stage_points("crankshaft", "fgr", "optimisation", "fgr"))]
+     + [same(Y("crankshaft", "fgr", k), lambda k=k: params("configs/estimators/fgr.yaml", "crankshaft")[k])
+        for k in ("division_factor", "distance_threshold", "iteration_number")]),
     (CR, "0.047 (conrod, 95 % interval 0.034–0.063; 0.061 on the tuning scenes, 0.040 held out), 0.012 (brake "
-         "disc), 0.037 (pipe) and 0.000 (crankshaft), all instances",
+         "disc), 0.037 (pipe) and 0.007 (crankshaft, 95 % interval 0.000–0.018), all instances",
      [P("conrod", "fgr", "total_all"), lit(95), S("conrod", "fgr", None, "total_ci", 0),
       S("conrod", "fgr", None, "total_ci", 1), S("conrod", "fgr", "tuning", "total"),
-      S("conrod", "fgr", "held_out", "total")] + [P(p, "fgr", "total_all") for p in OLD_PARTS]),
+      S("conrod", "fgr", "held_out", "total")] + [P(p, "fgr", "total_all") for p in OLD_PARTS]
+     + [P("crankshaft", "fgr", "total_all"), lit(95), S("crankshaft", "fgr", None, "total_ci", 0),
+        S("crankshaft", "fgr", None, "total_ci", 1)]),
     (CR, "these runs used the old study's, τ 0.9 and d_f 2, as their sidecars record, where the re-run's has d_f 1.4",
      [same(*[lambda r=r, v=v: load(f"results/conrod-picks/{r}/{v}_conrod-picks-test.json")["params"]["conrod"]
              ["tuple_scale"] for r in ("deleted", "resettled") for v in ("fgr", "fgr-icp")],
@@ -978,8 +1026,9 @@ QUOTES = [
        [unique_points(part, "ppf"), tune_minutes(part, "ppf"), tune_minutes(part, "fgr"),
         run_minutes(part, RUN_VARIANTS), run_minutes(part, OPENCV_VARIANTS)]) for part in PARTS],
     (CR, "The conrod's 36 minutes of estimation are most of its 45 of wall time",
-     [study_minutes(tuple(REDONE)), lit(45)]),
-    (CR, "The old study's other three parts took 137 minutes of estimation", [study_minutes(tuple(OLD_PARTS))]),
+     [study_minutes(("conrod",)), lit(45)]),
+    (CR, "and the crankshaft's 26 of its about 40. The old study's brake disc and pipe took 102 minutes of "
+         "estimation", [study_minutes(("crankshaft",)), lit(40), study_minutes(tuple(OLD_PARTS))]),
     (CR, "today's 96-point grid, whose τ_d 0.04 points are the slow ones (on the conrod its 47 runs at τ_d 0.04 "
          "take 14.6 of the tuning's 16.6 minutes)",
      [lambda: len(grid_rows("conrod", "ppf")), lit(0.04), unique_points_where("conrod", "ppf", sampling_rate=0.04),
@@ -1147,7 +1196,7 @@ def test_a_changed_figure_fails():
     assert table_errors(CR, text.replace("| 0.05 → **0.04** |", "| 0.05 =  |"))
     assert table_errors(CR, text.replace("| - → **15** |", "| 10 → **15** |"))
     assert table_errors(CR, text.replace("| - → **5** |", "| - |"))
-    doc, quote, sources = next(q for q in QUOTES if q[1].startswith("0.00–0.05 (conrod"))
+    doc, quote, sources = next(q for q in QUOTES if q[1].startswith("0.01–0.05 (conrod"))
     assert not quote_errors(doc, text, quote, sources)
     assert quote_errors(doc, text.replace("pipe 0.037, crankshaft", "pipe 0.038, crankshaft"),
                         quote.replace("0.037", "0.038"), sources)
