@@ -59,18 +59,39 @@ def _ratio(num, den):
         return num / den
 
 
-def interval_figures(records, op=OperatingPoint(), resamples=RESAMPLES, seed=SEED, counts=None):
-    """Total recall and AR over the records' scenes, each with its 95 % bootstrap interval.
+def merge_counts(parts):
+    """One :func:`scene_counts` of several (the objects of a dataset), scene by scene."""
+    scenes = sorted({int(x) for c in parts for x in c["scenes"]})
+    row = {x: j for j, x in enumerate(scenes)}
+    out = {"scenes": np.array(scenes, dtype=int),
+           **{k: np.zeros(len(scenes)) for k in ("instances", "correct", "top1", "top1_targets")},
+           "hits": {k: np.zeros((len(scenes), *h.shape[1:])) for k, h in parts[0]["hits"].items()} if parts else {}}
+    for c in parts:
+        rows = [row[int(x)] for x in c["scenes"]]
+        for k in ("instances", "correct", "top1", "top1_targets"):
+            np.add.at(out[k], rows, c[k])
+        for k, h in c["hits"].items():
+            np.add.at(out["hits"][k], rows, h)
+    return out
+
+
+def select_counts(counts, scenes):
+    """The rows of a :func:`scene_counts` for some scenes (a tuning or held-out split)."""
+    keep = np.isin(counts["scenes"], list(scenes))
+    return {**{k: v[keep] for k, v in counts.items() if k != "hits"},
+            "hits": {k: h[keep] for k, h in counts["hits"].items()}}
+
+
+def interval_figures(counts, resamples=RESAMPLES, seed=SEED):
+    """Total recall, top-1 and AR over the scenes of some counts, total and AR with 95 % bootstrap intervals.
 
     Parameters
     ----------
-    records : list of dict
-        :func:`evaluate.score.scene_records` outputs, any objects (pooled, as bop_toolkit pools AR).
-    op : OperatingPoint
+    counts : dict
+        :func:`scene_counts` of records of any objects (pooled, as bop_toolkit pools AR;
+        :func:`merge_counts`), or some of its scenes (:func:`select_counts`).
     resamples : int
     seed : int
-    counts : dict, optional
-        :func:`scene_counts` of the records, when already made.
 
     Returns
     -------
@@ -78,7 +99,7 @@ def interval_figures(records, op=OperatingPoint(), resamples=RESAMPLES, seed=SEE
         ``scenes``, ``instances`` (counted), ``top1``, ``total``, ``total_ci`` [lo, hi], ``ar``,
         ``ar_ci`` [lo, hi]; NaN figures without counted instances.
     """
-    c = scene_counts(records, op) if counts is None else counts
+    c = counts
     n = len(c["scenes"])
     # (B, S) multiplicity of each scene in each resample.
     draws = np.random.default_rng(seed).integers(0, n, (resamples, n)) if n else np.zeros((resamples, 0), int)
@@ -99,7 +120,8 @@ def interval_figures(records, op=OperatingPoint(), resamples=RESAMPLES, seed=SEE
         b = b[np.isfinite(b)]
         return [float(x) for x in np.percentile(b, [2.5, 97.5])] if len(b) else [float("nan")] * 2
 
-    return {"scenes": n, "instances": int(c["instances"].sum()), "top1": top1_recall(records, op),
+    return {"scenes": n, "instances": int(c["instances"].sum()),
+            "top1": float(_ratio(c["top1"].sum(), c["top1_targets"].sum())),
             "total": float(total), "total_ci": ci(total_b), "ar": float(ar_all), "ar_ci": ci(ar_b)}
 
 

@@ -384,6 +384,8 @@ def test_bop19_scores_equal_bop_toolkits_on_the_reference_export(tmp_path):
     # VSD renders in bop_toolkit's pixel convention (evaluate.vsd.BOP_RENDER_SHIFT); in binsim's, 0.646.
     assert ours["ar_vsd"] == pytest.approx(theirs["bop19_average_recall_vsd"], abs=1e-6)
     assert 0.2 < ours["ar_mssd"] < 0.95 and 0.2 < ours["ar_vsd"] < 0.95  # the hypotheses span the thresholds
+    # The intervals' AR, from per-object counts merged scene by scene (two parts per scene), is the pooled AR.
+    assert summary["variants"]["ref"]["intervals"]["ar"] == pytest.approx(ours["ar"], abs=1e-12)
     # The .h5 scores as its export does.
     assert bench.score_results(h5, {"ref": csv})["variants"]["ref"]["bop19"] == ours
     # Every pair bop_toolkit computed, to rounding: MSSD on the mesh vertices, MSPD at 640 px width.

@@ -14,7 +14,7 @@ from binsim.reader import Reader
 from binsim.objects import load_object
 from conftest import tiny_config
 from evaluate import bench, results, runs
-from evaluate.bootstrap import interval_figures
+from evaluate.bootstrap import interval_figures, merge_counts, scene_counts, select_counts
 from evaluate.cli import main
 from evaluate.score import object_tables, scene_records
 from test_bench import plugins  # noqa: F401 - the fixture
@@ -109,13 +109,19 @@ def test_intervals_bracket_the_figures_they_resample(tiny_data, run):
         hyps[2] = [("conrod", data[2].gt_T_camera_object[0] @ np.diag([1.0, -1.0, -1.0, 1.0]), 1.0)]
         hyps[2][0][1][:3, 3] += 0.05
         recs = [r for i in range(3) for r in scene_records(data[i], hyps.get(i, []), tables)]
-    f = interval_figures(recs)
+    f = interval_figures(scene_counts(recs))
     pooled = bench.score_variants(tiny_data, {"x": {i: hyps.get(i, []) for i in range(3)}})["variants"]["x"]
     assert f["total"] == pytest.approx(pooled["objects"]["conrod"]["total"], abs=1e-12)
     assert f["ar"] == pytest.approx(pooled["bop19"]["ar"], abs=1e-12)
     assert f["total_ci"][0] <= f["total"] <= f["total_ci"][1] and f["total_ci"][0] < f["total_ci"][1]
     assert f["ar_ci"][0] <= f["ar"] <= f["ar_ci"][1]
-    assert interval_figures(recs) == f  # seeded
+    assert interval_figures(scene_counts(recs)) == f  # seeded
+    # Counts made in parts (as per object) and merged scene by scene are the counts of the whole.
+    whole, merged = scene_counts(recs), merge_counts([scene_counts(recs[2:]), scene_counts(recs[:2])])
+    assert np.array_equal(whole["scenes"], merged["scenes"]) and all(
+        np.array_equal(whole[k], merged[k]) for k in ("instances", "correct", "top1", "top1_targets"))
+    assert all(np.array_equal(whole["hits"][k], merged["hits"][k]) for k in whole["hits"])
+    assert interval_figures(select_counts(whole, [0, 2]))["scenes"] == 2
 
 
 def test_tuning_and_held_out_scenes_are_reported_apart(tiny_data, tmp_path):

@@ -17,7 +17,7 @@ from binsim.errors import UsageError
 from binsim.gt_digest import combined
 
 from .. import results
-from ..bootstrap import counts_as_data, interval_figures, scene_counts
+from ..bootstrap import counts_as_data, interval_figures, merge_counts, scene_counts, select_counts
 from ..operating_point import OperatingPoint
 from ..recall import bop19_scores, top1_recall
 from ..score import object_tables, scene_records, summarize
@@ -237,17 +237,20 @@ def _flag(rec, first_missed):
 
 
 def _variant_figures(recs, op, splits, single_pose):
-    """One variant's summary entry: per object, pooled BOP scores, intervals, and the split figures."""
+    """One variant's summary entry: per object, pooled BOP scores, intervals, and the split figures.
+
+    The per-scene counts are made once per object; the pooled and split intervals are drawn from them.
+    """
     objects = summarize(recs, op)
+    counts = {name: scene_counts([x for x in recs if x["object"] == name], op) for name in objects}
     for name, r in objects.items():
-        r["intervals"] = interval_figures([x for x in recs if x["object"] == name], op)
+        r["intervals"] = interval_figures(counts[name])
     if single_pose:  # the figure reported before the thesis' top-1 was: the first pose found
         for name, r in objects.items():
             r["top1_first_pose"] = top1_recall([{**x, "top1_miss": False} for x in recs if x["object"] == name], op)
-    counts = scene_counts(recs, op)
-    entry = {"objects": objects, "bop19": bop19_scores(recs, op), "intervals": interval_figures(recs, op, counts=counts),
-             "per_scene": counts_as_data(counts)}
+    pooled = merge_counts(list(counts.values()))
+    entry = {"objects": objects, "bop19": bop19_scores(recs, op), "intervals": interval_figures(pooled),
+             "per_scene": counts_as_data(pooled)}
     if splits:
-        entry["splits"] = {name: interval_figures([r for r in recs if r["scene"] in set(scenes)], op)
-                           for name, scenes in splits.items()}
+        entry["splits"] = {name: interval_figures(select_counts(pooled, scenes)) for name, scenes in splits.items()}
     return entry
