@@ -10,7 +10,7 @@ from binsim.errors import UsageError
 
 from . import estimators as est_mod
 from . import results
-from .bench import DatasetRef, dataset_sha256
+from .bench import DatasetRef
 
 OVERLAY_SCENES = 3
 
@@ -112,12 +112,15 @@ def dataset_path(run):
     if path is None:
         raise UsageError(f"{run.path}: its dataset {recorded} is not found (run bench report where bench run ran)")
     sha, recorded = run.summary.get("dataset_sha256"), run.summary.get("ground_truth")
-    if not sha or dataset_sha256(path) == sha:
+    if not sha:
+        return path
+    ref = DatasetRef.open(path)  # hashes the file once, and knows its ground truth
+    if ref.sha256 == sha:
         return path
     if recorded is None:
         raise UsageError(f"{path} is not the dataset {run.path} was scored on (its SHA-256 differs, and the run "
                          "predates ground-truth digests)")
-    found = DatasetRef.open(path).digest(run.summary["scenes"])
+    found = ref.digest(run.summary["scenes"])
     if found != recorded:
         raise UsageError(f"{path} is not the dataset {run.path} was scored on: ground truth {found[:12]} at its "
                          f"scenes, the run's {recorded[:12]} (other piles)")
