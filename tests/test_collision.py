@@ -111,15 +111,16 @@ def test_a_mesh_that_aborts_coacd_falls_back_and_the_parent_survives(caplog):
 
 
 def test_a_timeout_skips_coacd_and_falls_back_to_the_bodies_hulls(caplog, capsys, monkeypatch):
-    # two overlapping cubes, two bodies: CoACD takes over a minute, V-HACD about ten seconds
+    # two overlapping cubes, two bodies: CoACD takes over a minute; V-HACD took about ten seconds on a loaded
+    # machine but under 2 s on an idle one (2026-12-24), so the timeout is below a child's start-up (about 1 s)
     a, b = box([0, 0, 0], [1, 1, 1]), box([0.5, 0.5, 0.5], [1.5, 1.5, 1.5])
     mesh = trimesh.util.concatenate([a, b])
-    monkeypatch.setattr(collision, "LOG_EVERY", 0.5)
+    monkeypatch.setattr(collision, "LOG_EVERY", 0.1)
     caplog.set_level(logging.INFO, logger="binsim")
-    hulls, method = collision.decompose(mesh.vertices, mesh.faces, timeout=2, with_method=True)
+    hulls, method = collision.decompose(mesh.vertices, mesh.faces, timeout=0.5, with_method=True)
     assert method == "components" and len(hulls) == 2
     (warning,) = warnings_of(caplog)
-    assert warning == ("convex decomposition: CoACD timed out after 2 s; V-HACD timed out after 2 s; "
+    assert warning == ("convex decomposition: CoACD timed out after 0.5 s; V-HACD timed out after 0.5 s; "
                        "using the convex hulls of the mesh's connected bodies")
     for hull, body in zip(sorted(hulls, key=lambda h: h.min()), (a, b)):
         assert np.isclose(ConvexHull(hull).volume, 1.0)
